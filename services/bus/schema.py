@@ -1,0 +1,100 @@
+"""The contract: every topic of the project, defined once (name, ROS 2 type, QoS).
+
+Every service, the recorder, the launcher and the replay tool read this table; nothing else
+names a topic or its type. Types are ROS 2 names (``pkg/msg/Type``); custom ones live in
+``services/bus/msg/*.msg`` as ``eis_msgs/msg/<File>``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Qos:
+    """Delivery settings of a topic (mapped onto Zenoh by ``services.bus.zenoh_bus``)."""
+
+    reliable: bool = True
+    block: bool = True  # CongestionControl.BLOCK: the sender waits rather than drop (FACTS.md)
+    express: bool = False
+
+
+RELIABLE = Qos()
+BEST_EFFORT = Qos(reliable=False, block=False, express=True)
+
+
+@dataclass(frozen=True)
+class Topic:
+    """A topic of the contract."""
+
+    name: str
+    type: str
+    qos: Qos = RELIABLE
+    doc: str = ""
+
+    @property
+    def key_name(self) -> str:
+        """The topic name as it appears in a Zenoh key (no leading slash)."""
+        return self.name.lstrip("/")
+
+
+def _t(name: str, type_: str, doc: str, qos: Qos = RELIABLE) -> Topic:
+    return Topic(name=name, type=type_, qos=qos, doc=doc)
+
+
+SCAN = _t("/scan", "sensor_msgs/msg/LaserScan", "LRF scans, frame 'laser'")
+IMAGE = _t("/camera/image_raw", "sensor_msgs/msg/Image", "head camera, rgb8")
+DEPTH = _t("/camera/depth", "sensor_msgs/msg/Image", "depth registered to the image, 32FC1 m")
+CAMERA_INFO = _t("/camera/camera_info", "sensor_msgs/msg/CameraInfo", "camera intrinsics")
+ODOM = _t("/odom", "nav_msgs/msg/Odometry", "odometry, frame odom -> base_link")
+TF = _t("/tf", "tf2_msgs/msg/TFMessage", "map->odom->base_link->laser/camera transforms")
+CLOCK = _t("/clock", "rosgraph_msgs/msg/Clock", "sim time, owned by robot_io")
+ROBOT_STATUS = _t("/robot/status", "eis_msgs/msg/RobotStatus", "progress of each command")
+ROBOT_COMMAND = _t("/robot/command", "eis_msgs/msg/RobotCommand", "actions for robot_io")
+ESTOP = _t("/robot/estop", "std_msgs/msg/Bool", "emergency stop: true halts the robot")
+MAP = _t("/map", "nav_msgs/msg/OccupancyGrid", "free-space grid, stamped with the last scan")
+REGIONS = _t("/mapper/regions", "eis_msgs/msg/RegionArray", "unknown regions + entry points")
+CANDIDATES = _t("/perception/candidates", "eis_msgs/msg/CandidateArray", "object candidates")
+PERCEPTION_MARKERS = _t(
+    "/perception/markers", "visualization_msgs/msg/MarkerArray", "candidates for Foxglove"
+)
+PLAN = _t("/planner/plan", "eis_msgs/msg/Plan", "the plan of each planning cycle")
+PLANNER_MARKERS = _t("/planner/markers", "visualization_msgs/msg/MarkerArray", "plan drawing")
+SUMMARY = _t("/summary", "eis_msgs/msg/Summary", "the final summary of the mission")
+
+TOPICS: tuple[Topic, ...] = (
+    SCAN,
+    IMAGE,
+    DEPTH,
+    CAMERA_INFO,
+    ODOM,
+    TF,
+    CLOCK,
+    ROBOT_STATUS,
+    ROBOT_COMMAND,
+    ESTOP,
+    MAP,
+    REGIONS,
+    CANDIDATES,
+    PERCEPTION_MARKERS,
+    PLAN,
+    PLANNER_MARKERS,
+    SUMMARY,
+)
+
+BY_NAME: dict[str, Topic] = {t.name: t for t in TOPICS}
+
+# Actions of /robot/command (RobotCommand.action).
+ACTIONS: tuple[str, ...] = ("move", "look_around", "observe", "verify", "stop", "heartbeat")
+
+# The services of the stack: what `eis up` starts and what compose runs (one source of truth).
+# Each is run as `eis service NAME`; robot_io also takes `--backend`.
+SERVICES: tuple[str, ...] = ("recorder", "robot_io", "mapper", "perception", "planner")
+
+
+def topic(name: str) -> Topic:
+    """Return the topic called ``name``; KeyError names the unknown topic."""
+    try:
+        return BY_NAME[name]
+    except KeyError:
+        raise KeyError(f"unknown topic {name!r}; known: {sorted(BY_NAME)}") from None

@@ -1,0 +1,334 @@
+"""Typed publish/subscribe over Eclipse Zenoh with rmw_zenoh's keys and attachments.
+
+Data keys are ``<domain>/<topic>/<pkg>::msg::dds_::<Type>_/RIHS01_<hash>`` and every sample
+carries rmw_zenoh's 33-byte attachment (sequence, source timestamp, GID), so ROS 2 nodes on
+rmw_zenoh read our topics and we read theirs. Subscribers match ``<domain>/<topic>/**`` and
+accept any type hash of the expected type name (Humble and Jazzy hashes differ); a sample of
+another type name, one that does not decode, or a malformed attachment is logged once per
+topic with its size and error, counted, and dropped.
+
+The default session is an embedded peer without multicast, listening on an ephemeral loopback
+port and connecting to one hub endpoint (``tcp/127.0.0.1:7447``); ``connect`` or the
+``ZENOH_CONFIG`` environment variable (a JSON5 file) selects a router instead.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import queue
+import struct
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+import zenoh
+
+from services.bus import codec, stamps
+from services.bus.schema import Topic
+
+log = logging.getLogger(__name__)
+
+DEFAULT_HUB = "tcp/127.0.0.1:7447"
+ATTACHMENT_FORMAT = "<qqB"  # sequence number, source timestamp (ns), GID length
+ATTACHMENT_SIZE = struct.calcsize(ATTACHMENT_FORMAT) + 16
+ALIVE_PREFIX = "eis/@alive"
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    """Where a session connects and how it is addressed."""
+
+    connect: tuple[str, ...] = (DEFAULT_HUB,)
+    listen: tuple[str, ...] = ("tcp/127.0.0.1:0",)
+    mode: str = "peer"
+    domain_id: int = 0
+    config_file: str | None = None
+
+    @classmethod
+    def from_env(cls, connect: str | None = None, domain_id: int | None = None) -> BusConfig:
+        """Config from CLI flags, then ``ZENOH_CONFIG`` / ``EIS_CONNECT`` / ``ROS_DOMAIN_ID``."""
+        endpoint = connect or os.environ.get("EIS_CONNECT") or DEFAULT_HUB
+        domain = domain_id if domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID", 0))
+        return cls(
+            connect=tuple(e for e in endpoint.split(",") if e),
+            domain_id=domain,
+            config_file=os.environ.get("ZENOH_CONFIG") or None,
+        )
+
+    def hub(self, endpoint: str) -> BusConfig:
+        """The config of the hub (a Zenoh router) listening on ``endpoint``."""
+        return BusConfig(connect=(), listen=(endpoint,), mode="router", domain_id=self.domain_id)
+
+    def zenoh_config(self) -> zenoh.Config:
+        """The Zenoh configuration object for this session."""
+        if self.config_file:
+            return zenoh.Config.from_file(self.config_file)
+        conf = zenoh.Config()
+        conf.insert_json5("mode", json.dumps(self.mode))
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
+        conf.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
+        return conf
+
+
+def data_key(domain_id: int, topic_name: str, type_name: str) -> str:
+    """rmw_zenoh's data key of a topic."""
+    name = topic_name.strip("/")
+    return f"{domain_id}/{name}/{codec.dds_type_name(type_name)}/{codec.type_hash(type_name)}"
+
+
+def gid_for(node_name: str, topic_name: str) -> bytes:
+    """A stable 16-byte publisher GID (deterministic, so lockstep recordings match)."""
+    return hashlib.sha256(f"{node_name}:{topic_name}".encode()).digest()[:16]
+
+
+def pack_attachment(seq: int, source_ts_ns: int, gid: bytes) -> bytes:
+    """rmw_zenoh's 33-byte attachment."""
+    return struct.pack(ATTACHMENT_FORMAT, seq, source_ts_ns, 16) + gid
+
+
+def unpack_attachment(raw: bytes) -> tuple[int, int, bytes]:
+    """(sequence, source timestamp ns, GID) of an attachment; ValueError if malformed."""
+    if len(raw) != ATTACHMENT_SIZE:
+        raise ValueError(f"attachment of {len(raw)} bytes, expected {ATTACHMENT_SIZE}")
+    seq, ts_ns, gid_len = struct.unpack_from(ATTACHMENT_FORMAT, raw)
+    if gid_len != 16:
+        raise ValueError(f"attachment GID length {gid_len}, expected 16")
+    return seq, ts_ns, raw[-16:]
+
+
+@dataclass(frozen=True)
+class Meta:
+    """What arrived with a message besides its content."""
+
+    topic: str
+    key: str
+    size: int
+    receive_ns: int  # wall clock at receipt (the recorder's log_time)
+    seq: int | None = None
+    source_ts_ns: int | None = None
+    gid: bytes | None = None
+
+
+@dataclass(frozen=True)
+class Received:
+    """One decoded message and its metadata, as queued by an :class:`Inbox`."""
+
+    topic: Topic
+    msg: Any
+    meta: Meta
+    payload: bytes = field(repr=False, default=b"")
+
+
+class Publisher:
+    """Publishes messages of one topic, with rmw_zenoh's attachment."""
+
+    def __init__(self, session: zenoh.Session, topic: Topic, key: str, gid: bytes) -> None:
+        self.topic = topic
+        self.key = key
+        self._gid = gid
+        self._seq = 0
+        self._lock = threading.Lock()
+        self._pub = session.declare_publisher(
+            key,
+            congestion_control=(
+                zenoh.CongestionControl.BLOCK if topic.qos.block else zenoh.CongestionControl.DROP
+            ),
+            reliability=(
+                zenoh.Reliability.RELIABLE if topic.qos.reliable else zenoh.Reliability.BEST_EFFORT
+            ),
+            express=topic.qos.express,
+        )
+
+    def publish(self, msg: Any, source_ts_ns: int | None = None) -> bytes:
+        """Encode and send ``msg``; returns the CDR payload that was sent."""
+        if msg.__msgtype__ != self.topic.type:
+            raise TypeError(f"{self.topic.name} carries {self.topic.type}, not {msg.__msgtype__}")
+        payload = codec.encode(msg)
+        self.publish_raw(payload, source_ts_ns if source_ts_ns is not None else _stamp(msg))
+        return payload
+
+    def publish_raw(self, payload: bytes, source_ts_ns: int) -> None:
+        """Send an already encoded payload (replay)."""
+        with self._lock:
+            self._seq += 1
+            attachment = pack_attachment(self._seq, source_ts_ns, self._gid)
+            self._pub.put(payload, attachment=attachment)
+
+
+def _stamp(msg: Any) -> int:
+    ts = stamps.message_stamp_ns(msg)
+    return ts if ts is not None else time.time_ns()
+
+
+class Bus:
+    """One Zenoh session of a node: typed publishers, subscribers, liveliness.
+
+    Use as a context manager (or call :meth:`close`): an unclosed session keeps the
+    interpreter alive at exit.
+    """
+
+    def __init__(self, config: BusConfig, node_name: str) -> None:
+        self.config = config
+        self.node_name = node_name
+        self.decode_errors: Counter[str] = Counter()
+        self._logged_errors: set[str] = set()
+        self._session = zenoh.open(config.zenoh_config())
+        self._subscribers: list[Any] = []
+        self._publishers: dict[str, Publisher] = {}
+        self._tokens: list[Any] = []
+        self._closed = False
+
+    def __enter__(self) -> Bus:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def session(self) -> zenoh.Session:
+        """The underlying Zenoh session (for the recorder's raw subscription)."""
+        return self._session
+
+    def publisher(self, topic: Topic) -> Publisher:
+        """The publisher of ``topic`` (one per topic per bus)."""
+        if topic.name not in self._publishers:
+            key = data_key(self.config.domain_id, topic.name, topic.type)
+            self._publishers[topic.name] = Publisher(
+                self._session, topic, key, gid_for(self.node_name, topic.name)
+            )
+        return self._publishers[topic.name]
+
+    def publish(self, topic: Topic, msg: Any, source_ts_ns: int | None = None) -> bytes:
+        """Publish ``msg`` on ``topic``."""
+        return self.publisher(topic).publish(msg, source_ts_ns)
+
+    def subscribe(
+        self, topic: Topic, callback: Callable[[Received], None], *, raw: bool = False
+    ) -> None:
+        """Call ``callback`` with each valid message of ``topic`` (in Zenoh's thread).
+
+        With ``raw``, the message is not decoded (``Received.msg`` is None) but the type
+        name is still checked; the recorder uses this.
+        """
+        prefix = f"{self.config.domain_id}/{topic.key_name}/"
+        expected_type = codec.dds_type_name(topic.type)
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            try:
+                received = self._receive(topic, prefix, expected_type, sample, raw)
+            except Exception as exc:  # never let a bad sample reach (or kill) the node
+                self._bad_sample(topic, sample, exc)
+                return
+            if received is not None:
+                callback(received)
+
+        self._subscribers.append(self._session.declare_subscriber(f"{prefix}**", on_sample))
+
+    def _receive(
+        self, topic: Topic, prefix: str, expected_type: str, sample: zenoh.Sample, raw: bool
+    ) -> Received | None:
+        key = str(sample.key_expr)
+        rest = key[len(prefix) :].split("/")
+        if len(rest) != 2:
+            return None  # a longer topic sharing our prefix (e.g. /camera/image_raw/compressed)
+        if rest[0] != expected_type:
+            raise codec.CodecError(f"type {rest[0]} on a topic of {expected_type}")
+        payload = sample.payload.to_bytes()
+        seq = ts_ns = gid = None
+        if sample.attachment is not None:
+            seq, ts_ns, gid = unpack_attachment(sample.attachment.to_bytes())
+        msg = None if raw else codec.decode(payload, topic.type)
+        meta = Meta(topic.name, key, len(payload), time.time_ns(), seq, ts_ns, gid)
+        return Received(topic, msg, meta, payload)
+
+    def _bad_sample(self, topic: Topic, sample: zenoh.Sample, exc: Exception) -> None:
+        self.decode_errors[topic.name] += 1
+        count = self.decode_errors[topic.name]
+        size = len(sample.payload.to_bytes())
+        if topic.name not in self._logged_errors or count in (10, 100, 1000):
+            self._logged_errors.add(topic.name)
+            log.error(
+                "dropped sample on %s (key %s, %d bytes): %s [%d dropped on this topic]",
+                topic.name,
+                sample.key_expr,
+                size,
+                exc,
+                count,
+            )
+
+    def declare_alive(self) -> None:
+        """Announce this node with a liveliness token (``eis/@alive/<node>``)."""
+        self._tokens.append(self._session.liveliness().declare_token(self._alive_key()))
+
+    def _alive_key(self, node: str | None = None) -> str:
+        return f"{ALIVE_PREFIX}/{self.config.domain_id}/{node or self.node_name}"
+
+    def alive_nodes(self, timeout_s: float = 1.0) -> set[str]:
+        """Names of the nodes whose liveliness tokens are visible now."""
+        names: set[str] = set()
+        replies = self._session.liveliness().get(
+            f"{ALIVE_PREFIX}/{self.config.domain_id}/*", timeout=timeout_s
+        )
+        for reply in replies:
+            if reply.ok is not None:
+                names.add(str(reply.ok.key_expr).rsplit("/", 1)[-1])
+        return names
+
+    def wait_for_nodes(
+        self, names: Iterable[str], timeout_s: float, stop: threading.Event | None = None
+    ) -> set[str]:
+        """Wait until every node in ``names`` is alive; returns those still missing."""
+        wanted = set(names)
+        deadline = time.monotonic() + timeout_s
+        while True:
+            missing = wanted - self.alive_nodes()
+            if not missing or time.monotonic() > deadline or (stop and stop.is_set()):
+                return missing
+            time.sleep(0.05)
+
+    def close(self) -> None:
+        """Undeclare everything and close the session (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        for token in self._tokens:
+            token.undeclare()
+        for sub in self._subscribers:
+            sub.undeclare()
+        self._session.close()
+
+
+class Inbox:
+    """A FIFO of received messages from several topics, consumed by the node's own loop.
+
+    Zenoh calls back on its own threads; an inbox keeps the callbacks short and lets the
+    node process messages one at a time, in arrival order.
+    """
+
+    def __init__(self, bus: Bus, topics: Iterable[Topic], maxsize: int = 0) -> None:
+        self._queue: queue.Queue[Received] = queue.Queue(maxsize)
+        for topic in topics:
+            bus.subscribe(topic, self._queue.put)
+
+    def get(self, timeout_s: float | None = None) -> Received | None:
+        """The next message, or None after ``timeout_s``."""
+        try:
+            return self._queue.get(timeout=timeout_s)
+        except queue.Empty:
+            return None
+
+    def drain(self) -> list[Received]:
+        """Every message queued now."""
+        items: list[Received] = []
+        while True:
+            try:
+                items.append(self._queue.get_nowait())
+            except queue.Empty:
+                return items
