@@ -1,0 +1,68 @@
+"""The ``eis`` command: one entry point for every service and tool of the testbed.
+
+Each subcommand is a module with ``main(argv: list[str]) -> int``; modules are imported only
+when their subcommand runs, so ``eis info`` does not pay for PyBullet or OpenCV.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+from services.bus.schema import SERVICES
+
+# subcommand -> module whose main(argv) implements it
+COMMANDS: dict[str, str] = {
+    "up": "services.launch.up",
+    "hub": "services.launch.hub",
+    "record": "services.recorder.node",
+    "info": "services.recorder.info",
+    "replay": "services.replay.main",
+    "plan": "services.planner.offline",
+    "calibrate": "services.perception.calibrate",
+}
+
+# `eis service NAME` -> the node module of that service
+SERVICE_MODULES: dict[str, str] = {name: f"services.{name}.node" for name in SERVICES}
+
+USAGE = f"""usage: eis COMMAND [ARGS]
+
+commands:
+  up          run the mission: hub + every service as local processes, recording to MCAP
+  service     run one service: eis service {{{",".join(SERVICES)}}} [--connect ENDPOINT]
+  hub         run a Zenoh router (the stack's hub) on one endpoint
+  record      record every project topic to an MCAP file (eis record -o FILE)
+  info        print what an MCAP recording holds
+  replay      feed a recording to a service and diff its outputs, or play it onto the bus
+  plan        offline order planning on a scenario's known state (paper Table II)
+  calibrate   build the perception appearance models from the simulator
+
+'eis COMMAND --help' explains each one.
+"""
+
+
+def _run(module_name: str, argv: list[str]) -> int:
+    module = importlib.import_module(module_name)
+    return int(module.main(argv) or 0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Dispatch ``eis COMMAND ...``."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0] in ("-h", "--help", "help"):
+        print(USAGE)
+        return 0
+    command, rest = args[0], args[1:]
+    if command == "service":
+        if not rest or rest[0] not in SERVICE_MODULES:
+            print(f"eis service: name one of {', '.join(SERVICES)}", file=sys.stderr)
+            return 2
+        return _run(SERVICE_MODULES[rest[0]], rest[1:])
+    if command not in COMMANDS:
+        print(f"eis: unknown command {command!r}\n\n{USAGE}", file=sys.stderr)
+        return 2
+    return _run(COMMANDS[command], rest)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
