@@ -25,6 +25,7 @@ from services.bus import codec, schema
 from services.bus.lifecycle import setup_logging, stop_on_signals
 from services.bus.zenoh_bus import Bus, BusConfig, Inbox
 from services.launch.processes import ServiceProcess, first_dead, stop_all, wait_until
+from services.launch.summary_files import write_summary_files
 
 log = logging.getLogger("up")
 
@@ -66,7 +67,13 @@ def service_argv(name: str, args: argparse.Namespace, out_dir: Path) -> list[str
     common = ["service", name]
     mission = ["--scenario", str(args.scenario)]
     if name == "recorder":
-        return [*common, "-o", str(out_dir / "recording.mcap")]
+        # the recording says how every service was started, so replays rebuild them
+        services = {n: service_argv(n, args, out_dir)[2:] for n in schema.SERVICES
+                    if n != "recorder"}
+        mission = {k: str(v) for k, v in vars(args).items() if k not in ("quiet",)}
+        return [*common, "-o", str(out_dir / "recording.mcap"),
+                "--metadata", f"eis.services={json.dumps(services)}",
+                "--metadata", f"eis.mission={json.dumps(mission)}"]
     if name == "robot_io":
         argv = [*common, *mission, "--backend", args.backend, "--clock", args.clock]
         return argv + (["--seed", str(args.seed)] if args.seed is not None else [])
@@ -98,23 +105,6 @@ def progress_line(received: object) -> str | None:
     return None
 
 
-def write_summary(out_dir: Path, summary_msg: object) -> list[Path]:
-    """Write summary.json (and summary.png when the drawing module is present)."""
-    document = json.loads(summary_msg.json)  # type: ignore[attr-defined]
-    path = out_dir / "summary.json"
-    path.write_text(json.dumps(document, indent=2) + "\n")
-    written = [path]
-    try:
-        from services.planner.summary_plot import draw_summary
-    except ImportError:
-        log.warning("summary.png not drawn: services.planner.summary_plot is not available")
-        return written
-    png = out_dir / "summary.png"
-    draw_summary(document, png)
-    written.append(png)
-    return written
-
-
 def run(args: argparse.Namespace) -> int:
     """Start the stack, follow the mission, stop everything; the exit code of ``eis up``."""
     stop = stop_on_signals()
@@ -132,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
         if not wait_until(lambda: port_open(port) or procs[0].returncode is not None, 20):
             return _failed(procs, procs[0], "the hub did not start listening")
         with Bus(BusConfig(connect=(endpoint,)), "launcher") as bus:
-            inbox = Inbox(bus, (schema.SUMMARY, schema.PLAN, schema.ROBOT_STATUS))
+            inbox = Inbox(bus, (schema.SUMMARY, schema.PLAN, schema.ROBOT_STATUS, schema.MAP))
             for name in schema.SERVICES:
                 procs.append(
                     ServiceProcess(name, service_argv(name, args, out_dir), env=env, out=out)
@@ -141,7 +131,8 @@ def run(args: argparse.Namespace) -> int:
                     dead = first_dead(procs)
                     return _failed(procs, dead or procs[-1], "the recorder did not come up")
             log.info("stack up on %s; mission on %s, loss %s", endpoint, args.scenario, args.loss)
-            summary = _follow(procs, inbox, stop, args.timeout_s)
+            latest: dict[str, object] = {}
+            summary = _follow(procs, inbox, stop, args.timeout_s, latest)
             if isinstance(summary, ServiceProcess):
                 return _failed(procs, summary, "it exited before the summary")
             if summary is None:
@@ -150,7 +141,7 @@ def run(args: argparse.Namespace) -> int:
                 return 1
             time.sleep(0.5)  # let the recorder take the last messages
         codes = stop_all(procs)
-        written = write_summary(out_dir, summary)
+        written = write_summary_files(out_dir, summary, latest.get(schema.MAP.name))
         bad = {n: c for n, c in codes.items() if c not in (0, -15)}
         if bad:
             log.warning("services exited with non-zero codes at stop: %s", bad)
@@ -165,9 +156,16 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _follow(
-    procs: list[ServiceProcess], inbox: Inbox, stop: object, timeout_s: float
+    procs: list[ServiceProcess],
+    inbox: Inbox,
+    stop: object,
+    timeout_s: float,
+    latest: dict[str, object],
 ) -> object | ServiceProcess | None:
-    """Print progress until the summary arrives (returned), a service dies, or time is up."""
+    """Print progress until the summary arrives (returned), a service dies, or time is up.
+
+    ``latest`` keeps the newest message per topic (the map for the summary files).
+    """
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline and not stop.is_set():  # type: ignore[attr-defined]
         dead = first_dead(procs)
@@ -176,6 +174,7 @@ def _follow(
         received = inbox.get(timeout_s=0.2)
         if received is None:
             continue
+        latest[received.topic.name] = received.msg
         if received.topic is schema.SUMMARY:
             return received.msg
         line = progress_line(received)

@@ -1,0 +1,99 @@
+"""The thin shell around a service: bus in, handler, bus out.
+
+A service is a :class:`Handler`: it declares the topics it consumes, and turns each received
+message into zero or more messages to publish. The runner owns everything else (the Zenoh
+session, the inbox, liveliness, signals, periodic ticks), so the same handler runs from the
+live bus or from a recording (``eis replay``), and its outputs are a function of its inputs.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+from services.bus.schema import Topic
+from services.bus.zenoh_bus import Bus, BusConfig, Inbox, Received
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Output:
+    """One message a handler wants published."""
+
+    topic: Topic
+    msg: Any
+
+
+class Handler(Protocol):
+    """What a service implements; see the module docstring."""
+
+    name: str
+    inputs: tuple[Topic, ...]
+    outputs: tuple[Topic, ...]
+    # nodes that must be alive before start() is called (the planner waits for the others)
+    requires: tuple[str, ...]
+
+    def start(self) -> Sequence[Output]:
+        """Called once, when every required node is alive."""
+        ...
+
+    def handle(self, received: Received) -> Sequence[Output]:
+        """React to one input message."""
+        ...
+
+    def tick(self, wall_s: float) -> Sequence[Output]:
+        """Called about every ``TICK_S`` of wall time (timeouts, heartbeats); live only."""
+        ...
+
+
+TICK_S = 0.1
+
+
+def run_handler(
+    handler: Handler, config: BusConfig, stop: threading.Event, wait_s: float = 120.0
+) -> int:
+    """Run ``handler`` on the bus until ``stop`` is set; returns an exit code."""
+    with Bus(config, handler.name) as bus:
+        inbox = Inbox(bus, handler.inputs)
+        for topic in handler.outputs:
+            bus.publisher(topic)
+        bus.declare_alive()
+        missing = bus.wait_for_nodes(handler.requires, wait_s, stop)
+        if stop.is_set():
+            return 0
+        if missing:
+            log.error("gave up waiting for %s after %.0f s", sorted(missing), wait_s)
+            return 1
+        _publish(bus, _safely(handler.name, lambda _: handler.start(), None))
+        next_tick = time.monotonic() + TICK_S
+        while not stop.is_set():
+            item = inbox.get(timeout_s=max(0.0, next_tick - time.monotonic()))
+            if item is not None:
+                _publish(bus, _safely(handler.name, handler.handle, item))
+            if time.monotonic() >= next_tick:
+                _publish(bus, _safely(handler.name, handler.tick, time.monotonic()))
+                next_tick = time.monotonic() + TICK_S
+            if getattr(handler, "finished", False):
+                time.sleep(0.2)  # let the last messages leave before the session closes
+                break
+    return 0
+
+
+def _safely(name: str, fn: Any, arg: Any) -> Sequence[Output]:
+    """Call a handler method; an exception is logged with its input, never fatal."""
+    try:
+        return fn(arg) or ()
+    except Exception:
+        what = getattr(getattr(arg, "topic", None), "name", arg)
+        log.exception("%s: error while handling %s (input dropped, service continues)", name, what)
+        return ()
+
+
+def _publish(bus: Bus, outputs: Sequence[Output]) -> None:
+    for out in outputs:
+        bus.publish(out.topic, out.msg)

@@ -1,0 +1,265 @@
+"""The recorder service (``eis service recorder`` / ``eis record``): every topic to one MCAP file.
+
+Inputs: every topic of :data:`services.bus.schema.TOPICS` (or those named by ``--topics``),
+subscribed raw (payloads are stored as received, never decoded). Output: an MCAP file in
+rosbag2's layout (:mod:`services.bus.mcap_io`); no topics.
+
+Zenoh callbacks only put samples on a queue; one writer thread owns the file. The node declares
+its liveliness token (``recorder``) once every subscriber is declared, so a launcher that waits
+for it loses no message. SIGINT/SIGTERM stop it: the queue is drained (for at most
+:data:`DRAIN_S`), the file finalised with its summary, and a one-line summary logged.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import logging
+import queue
+import sys
+import threading
+import time
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from services.bus import schema
+from services.bus.cli_args import add_bus_args, bus_config
+from services.bus.lifecycle import setup_logging, stop_on_signals
+from services.bus.mcap_io import CHUNK_SPAN_NS, McapRecordingWriter
+from services.bus.schema import Topic
+from services.bus.zenoh_bus import Bus, Received
+
+log = logging.getLogger("recorder")
+
+NODE_NAME = "recorder"
+DRAIN_S = 1.0  # at a stop, time allowed to write what is queued (exit within 2 s)
+MAX_BACKLOG_BYTES = 512 * 1024 * 1024  # queued payloads beyond this are dropped and counted
+POLL_S = 0.1  # writer thread wake-up, to close chunks that have waited CHUNK_SPAN_NS
+
+
+_EMPTY = object()  # the queue had nothing within POLL_S
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One received message as the writer thread needs it."""
+
+    topic: Topic
+    payload: bytes
+    receive_ns: int
+    source_ts_ns: int | None
+    seq: int | None
+
+
+class Recorder:
+    """Queue between Zenoh callbacks and the thread that writes the MCAP file."""
+
+    def __init__(self, writer: McapRecordingWriter, max_backlog_bytes: int = MAX_BACKLOG_BYTES):
+        self.writer = writer
+        self.max_backlog_bytes = max_backlog_bytes
+        self.dropped: Counter[str] = Counter()  # backlog full, or a write that failed
+        self.failed = threading.Event()  # the file cannot be written any more
+        self._queue: queue.SimpleQueue[Sample | None] = queue.SimpleQueue()
+        self._backlog_bytes = 0
+        self._lock = threading.Lock()
+        self._deadline: float | None = None
+        self.discarded_at_stop = 0
+        self._thread = threading.Thread(target=self._run, name="mcap-writer")
+
+    def start(self) -> None:
+        """Start the writer thread."""
+        self._thread.start()
+
+    def on_message(self, received: Received) -> None:
+        """Zenoh callback: queue the sample (or drop it when the backlog is full)."""
+        size = len(received.payload)
+        with self._lock:
+            if self._backlog_bytes + size > self.max_backlog_bytes or self.failed.is_set():
+                self.dropped[received.topic.name] += 1  # dropped: callbacks never block
+                return
+            self._backlog_bytes += size
+        meta = received.meta
+        self._queue.put(
+            Sample(received.topic, received.payload, meta.receive_ns, meta.source_ts_ns, meta.seq)
+        )
+
+    def stop(self, drain_s: float = DRAIN_S) -> None:
+        """Write what is queued (for at most ``drain_s``), finalise the file, join the thread."""
+        self._deadline = time.monotonic() + drain_s
+        self._queue.put(None)
+        self._thread.join()
+
+    def _run(self) -> None:
+        try:
+            self._loop()
+        except Exception:
+            log.exception("writer thread failed: the recording stops here")
+            self.failed.set()
+        finally:
+            try:
+                self.writer.close()
+            except Exception:
+                log.exception("could not finalise %s", self.writer.path)
+                self.failed.set()
+
+    def _loop(self) -> None:
+        while True:
+            try:
+                sample = self._queue.get(timeout=POLL_S)
+            except queue.Empty:
+                sample = _EMPTY
+            if sample is None:
+                return  # the stop sentinel: everything queued before it is handled
+            if isinstance(sample, Sample):
+                with self._lock:
+                    self._backlog_bytes -= len(sample.payload)
+                if self._deadline is not None and time.monotonic() > self._deadline:
+                    self._discard(sample)
+                    continue
+                self._write(sample)
+            pending = self.writer.pending_since_ns
+            if pending is not None and time.time_ns() - pending >= CHUNK_SPAN_NS:
+                self.writer.flush()  # idle or slow topics: still lose at most ~1 s on a kill
+
+    def _discard(self, sample: Sample) -> None:
+        if not self.discarded_at_stop:
+            log.warning("stop: drain took over %.1f s, dropping the rest of the queue", DRAIN_S)
+        self.discarded_at_stop += 1
+        self._count_drop(sample.topic.name)
+
+    def _count_drop(self, topic_name: str) -> None:
+        with self._lock:  # callbacks count drops too, from Zenoh's threads
+            self.dropped[topic_name] += 1
+
+    def _write(self, sample: Sample) -> None:
+        publish_ns = sample.source_ts_ns
+        if publish_ns is None or not 0 <= publish_ns < 2**64:
+            publish_ns = sample.receive_ns
+        try:
+            self.writer.write(
+                sample.topic, sample.payload, sample.receive_ns, publish_ns, sample.seq or 0
+            )
+        except ValueError as exc:  # a bad sample: count it, keep recording
+            if not self.dropped[sample.topic.name]:
+                log.error("dropped a message on %s: %s", sample.topic.name, exc)
+            self._count_drop(sample.topic.name)
+
+
+def default_output(now: dt.datetime) -> Path:
+    """``recordings/runs/<UTC timestamp>/recording.mcap`` for a recording started at ``now``."""
+    stamp = now.astimezone(dt.UTC).strftime("%Y%m%dT%H%M%SZ")
+    return Path("recordings") / "runs" / stamp / "recording.mcap"
+
+
+def select_topics(names: Sequence[str] | None) -> tuple[Topic, ...]:
+    """The topics to record: all of the schema, or those named (KeyError names a bad one)."""
+    if not names:
+        return schema.TOPICS
+    return tuple(schema.topic(name) for name in names)
+
+
+def parse_args(argv: list[str]) -> argparse.Namespace:
+    """The recorder's flags."""
+    parser = argparse.ArgumentParser(
+        prog="eis record", description="Record every project topic to an MCAP file."
+    )
+    parser.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        default=None,
+        help="MCAP file to write (default recordings/runs/<UTC timestamp>/recording.mcap)",
+    )
+    parser.add_argument(
+        "--topics", nargs="+", default=None, metavar="TOPIC", help="record only these topics"
+    )
+    parser.add_argument(
+        "--metadata", action="append", default=[], metavar="NAME=JSON",
+        help="write an MCAP metadata record NAME from a JSON object of strings (repeatable)",
+    )
+    add_bus_args(parser)
+    return parser.parse_args(argv)
+
+
+def parse_metadata(items: list[str]) -> dict[str, dict[str, str]]:
+    """``NAME=JSON`` flags -> metadata records; ValueError names a bad one."""
+    records: dict[str, dict[str, str]] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        try:
+            data = json.loads(text) if sep else None
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"--metadata {name}: not JSON: {exc}") from None
+        if not name or not isinstance(data, dict):
+            raise ValueError(f"--metadata wants NAME={{json object}}, got {item[:60]!r}")
+        records[name] = {str(k): v if isinstance(v, str) else json.dumps(v)
+                         for k, v in data.items()}
+    return records
+
+
+def main(argv: list[str]) -> int:
+    """Record until SIGINT/SIGTERM; 0 on a clean stop, 1 if the file could not be written."""
+    args = parse_args(argv)
+    setup_logging("recorder")
+    stop = stop_on_signals()
+    try:
+        topics = select_topics(args.topics)
+        metadata = parse_metadata(args.metadata)
+    except KeyError as exc:
+        log.error("%s", exc.args[0])
+        return 2
+    except ValueError as exc:
+        log.error("%s", exc)
+        return 2
+    now = dt.datetime.now(dt.UTC)
+    output: Path = args.output or default_output(now)
+    try:
+        if output.exists():  # e.g. a restarted container: keep what the last run recorded
+            kept = output.with_name(f"{output.stem}.{now:%Y%m%dT%H%M%SZ}{output.suffix}")
+            output.rename(kept)
+            log.warning("%s existed: moved it to %s", output, kept)
+        writer = McapRecordingWriter(output)
+        for name, data in metadata.items():
+            writer.add_metadata(name, data)
+    except OSError as exc:
+        log.error("cannot write %s: %s", output, exc)
+        return 1
+    recorder = Recorder(writer)
+    recorder.start()
+    started = time.monotonic()
+    try:
+        bus = Bus(bus_config(args), NODE_NAME)
+    except Exception as exc:  # a bad endpoint or config file: say so, no traceback
+        log.error("cannot open the Zenoh session: %s", exc)
+        recorder.stop()
+        return 1
+    try:
+        with bus:
+            for topic in topics:
+                bus.subscribe(topic, recorder.on_message, raw=True)
+            bus.declare_alive()  # only now: a launcher waiting for us loses nothing
+            log.info("recording %d topics to %s", len(topics), output)
+            while not stop.wait(0.2) and not recorder.failed.is_set():
+                pass
+    finally:
+        recorder.stop()
+    elapsed_s = time.monotonic() - started
+    dropped = sum(recorder.dropped.values())
+    log.info(
+        "recorded %d messages (%.1f MB) in %.1f s to %s (%.1f MB on disk, %d chunks)%s",
+        writer.message_count,
+        writer.payload_bytes / 1e6,
+        elapsed_s,
+        output,
+        output.stat().st_size / 1e6 if output.exists() else 0.0,
+        writer.chunk_count,
+        f"; dropped {dropped}: {dict(recorder.dropped)}" if dropped else "",
+    )
+    return 1 if recorder.failed.is_set() else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

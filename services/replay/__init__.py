@@ -1,0 +1,1 @@
+"""Replaying recordings: regression checks of a service, and playback onto the bus."""

@@ -1,0 +1,129 @@
+"""``eis replay FILE --service NAME --check``: does a fresh service reproduce the recording?
+
+A fresh handler of the service (built with the argv the recording says it ran with) is fed
+the recorded inputs in log-time order, in-process; its outputs are compared, per topic and in
+order, with the outputs the live service published (bit-exact CDR). Heartbeats are liveness
+traffic, not behaviour, and are left out of the comparison.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections import defaultdict
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from services.bus import codec
+from services.bus.node_runner import Handler, Output
+from services.bus.schema import Topic
+from services.bus.zenoh_bus import Meta, Received
+
+MAX_REPORTED = 20
+
+
+@dataclass
+class Difference:
+    """One output that differs from the recording."""
+
+    topic: str
+    index: int
+    what: str
+
+    def __str__(self) -> str:
+        return f"{self.topic}[{self.index}]: {self.what}"
+
+
+@dataclass
+class CheckResult:
+    """What a replay check found."""
+
+    compared: dict[str, int] = field(default_factory=dict)
+    differences: list[Difference] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.differences
+
+
+def is_behaviour(topic: Topic, payload: bytes) -> bool:
+    """False for liveness traffic (heartbeat commands) that replays need not reproduce."""
+    if topic.type == "eis_msgs/msg/RobotCommand":
+        return codec.decode(payload, topic.type).action != "heartbeat"
+    return True
+
+
+def run_handler_offline(
+    handler: Handler, records: Iterable[tuple[Topic, bytes, int, int]]
+) -> list[Output]:
+    """Feed recorded inputs to ``handler`` in order; every output it produces."""
+    inputs = set(handler.inputs)
+    outputs: list[Output] = list(handler.start() or ())
+    for topic, payload, log_ns, pub_ns in records:
+        if topic not in inputs:
+            continue
+        msg = codec.decode(payload, topic.type)
+        meta = Meta(topic.name, "", len(payload), log_ns, None, pub_ns, None)
+        outputs.extend(handler.handle(Received(topic, msg, meta, payload)) or ())
+    return outputs
+
+
+def field_differences(a: Any, b: Any, path: str = "") -> list[str]:
+    """Readable paths of the fields where two decoded messages differ."""
+    if dataclasses.is_dataclass(a) and dataclasses.is_dataclass(b):
+        out: list[str] = []
+        for f in dataclasses.fields(a):
+            out += field_differences(getattr(a, f.name), getattr(b, f.name), f"{path}.{f.name}")
+        return out
+    da, db = codec.to_dict(a), codec.to_dict(b)
+    if (
+        isinstance(da, list)
+        and isinstance(db, list)
+        and len(da) == len(db)
+        and da
+        and dataclasses.is_dataclass(a[0])
+    ):
+        out = []
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            out += field_differences(x, y, f"{path}[{i}]")
+        return out
+    if da != db:
+        sa, sb = _short(da), _short(db)
+        return [f"{path.lstrip('.')}: recorded {sa}, replayed {sb}"]
+    return []
+
+
+def _short(v: Any) -> str:
+    text = repr(v)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def compare(recorded: Sequence[tuple[Topic, bytes]], replayed: Sequence[Output]) -> CheckResult:
+    """Per-topic, in-order comparison of recorded and replayed outputs."""
+    rec: dict[str, list[bytes]] = defaultdict(list)
+    rep: dict[str, list[bytes]] = defaultdict(list)
+    types: dict[str, Topic] = {}
+    for topic, payload in recorded:
+        if is_behaviour(topic, payload):
+            rec[topic.name].append(payload)
+            types[topic.name] = topic
+    for out in replayed:
+        payload = codec.encode(out.msg)
+        if is_behaviour(out.topic, payload):
+            rep[out.topic.name].append(payload)
+            types[out.topic.name] = out.topic
+    result = CheckResult()
+    for name in sorted(set(rec) | set(rep)):
+        a, b = rec[name], rep[name]
+        result.compared[name] = max(len(a), len(b))
+        for i in range(max(len(a), len(b))):
+            if i >= len(a):
+                result.differences.append(Difference(name, i, "extra output (not recorded)"))
+            elif i >= len(b):
+                result.differences.append(Difference(name, i, "missing output (recorded only)"))
+            elif a[i] != b[i]:
+                t = types[name].type
+                fields = field_differences(codec.decode(a[i], t), codec.decode(b[i], t))
+                what = "; ".join(fields[:4]) or "payload bytes differ"
+                result.differences.append(Difference(name, i, what))
+    return result

@@ -1,0 +1,289 @@
+"""robot_io service: executes ``/robot/command`` actions on a robot and publishes its sensors.
+
+Inputs: ``/robot/command`` (move, look_around, observe, verify, stop, heartbeat),
+``/robot/estop`` (std_msgs/Bool; true halts and latches until false).
+Outputs: ``/clock``, ``/tf``, ``/odom``, ``/scan``, ``/camera/image_raw``, ``/camera/depth``,
+``/camera/camera_info``, ``/robot/status`` (accepted, running, done, failed + reason).
+
+One action runs at a time: a new command while one runs is rejected (``failed``, "busy"),
+except ``stop``, which halts at once. A bad command (unknown action, NaN or out-of-room
+target, a path through a wall) gets ``failed`` with the reason and the robot does not move.
+The watchdog halts a running action when neither a command nor a heartbeat has arrived for
+``--watchdog-s`` of wall time. Clock modes (ARCHITECTURE.md): ``lockstep`` runs actions as
+fast as the machine allows, time advancing only through them; ``realtime`` paces sim time to
+wall time times ``--rate``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import threading
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from services.bus import schema
+from services.bus.cli_args import add_bus_args, bus_config
+from services.bus.lifecycle import setup_logging, stop_on_signals
+from services.bus.node_runner import Output
+from services.bus.zenoh_bus import Bus, BusConfig, Inbox, Received
+from services.robot_io import messages
+from services.robot_io.backend import Backend, BackendError, Command, PoseEvent, SensorEvent
+
+log = logging.getLogger("robot_io")
+
+ACCEPTED, RUNNING, DONE, FAILED = 0, 1, 2, 3
+MOTION_ACTIONS = ("move", "look_around", "observe", "verify")
+
+
+def command_from_msg(msg: object) -> Command:
+    """A :class:`Command` from a RobotCommand message (shapes checked by the backend)."""
+    xs = np.asarray(msg.path_x_m, dtype=float)  # type: ignore[attr-defined]
+    ys = np.asarray(msg.path_y_m, dtype=float)  # type: ignore[attr-defined]
+    if xs.shape != ys.shape:
+        raise ValueError(f"path_x_m has {xs.size} points but path_y_m has {ys.size}")
+    return Command(
+        command_id=int(msg.command_id),  # type: ignore[attr-defined]
+        action=str(msg.action),  # type: ignore[attr-defined]
+        path_xy_m=np.stack([xs, ys], axis=1) if xs.size else np.zeros((0, 2)),
+        yaw_rad=float(msg.yaw_rad),  # type: ignore[attr-defined]
+        pan_rad=tuple(float(p) for p in msg.pan_rad),  # type: ignore[attr-defined]
+        target_id=str(msg.target_id),  # type: ignore[attr-defined]
+        planning_charge_s=float(msg.planning_charge_s),  # type: ignore[attr-defined]
+    )
+
+
+@dataclass
+class Pacer:
+    """Holds sim time to wall time x rate in realtime mode; does nothing in lockstep."""
+
+    realtime: bool
+    rate: float = 1.0
+    _origin: tuple[int, float] | None = field(default=None)
+
+    def wait_for(self, stamp_ns: int, stop: threading.Event) -> None:
+        """Sleep until wall time catches up with ``stamp_ns``."""
+        if not self.realtime:
+            return
+        now = time.monotonic()
+        if self._origin is None:
+            self._origin = (stamp_ns, now)
+        due = self._origin[1] + (stamp_ns - self._origin[0]) / 1e9 / self.rate
+        if due > now:
+            stop.wait(due - now)
+
+
+class RobotIo:
+    """The command loop around a backend (see the module docstring)."""
+
+    def __init__(
+        self,
+        backend: Backend,
+        bus: Bus,
+        pacer: Pacer,
+        watchdog_s: float,
+        stop: threading.Event,
+    ) -> None:
+        self.backend = backend
+        self.bus = bus
+        self.pacer = pacer
+        self.watchdog_s = watchdog_s
+        self.stop = stop
+        self.inbox = Inbox(bus, (schema.ROBOT_COMMAND, schema.ESTOP))
+        self.estopped = False
+        self.last_contact = time.monotonic()
+        self.last_sensor_ns = 0
+        self.last_pose: PoseEvent | None = None
+        self.pending: list[Received] = []
+
+    # --- publishing -------------------------------------------------------------------
+    def publish(self, outputs: Iterable[Output]) -> None:
+        for out in outputs:
+            self.bus.publish(out.topic, out.msg)
+
+    def emit(self, events: Iterable[SensorEvent]) -> None:
+        """Publish the messages of each sensor event (paced in realtime)."""
+        for ev in events:
+            self.pacer.wait_for(ev.stamp_ns, self.stop)
+            if isinstance(ev, PoseEvent):
+                self.last_pose = ev
+            else:
+                self.last_sensor_ns = max(self.last_sensor_ns, ev.stamp_ns)
+            self.publish(messages.event_outputs(ev, self.backend.laser, self.backend.camera))
+
+    def status(
+        self, cmd_id: int, action: str, state: int, reason: str = "", duration_s: float = 0.0
+    ) -> None:
+        pose = None
+        if self.last_pose is not None:
+            pose = self.last_pose.map_to_odom.compose(self.last_pose.odom_pose)
+        if state == FAILED:
+            log.warning("command %d (%s) failed: %s", cmd_id, action, reason)
+        self.publish(
+            [
+                messages.status(
+                    self.backend.now_ns(),
+                    cmd_id,
+                    action,
+                    state,
+                    reason,
+                    self.last_sensor_ns,
+                    duration_s,
+                    pose,
+                )
+            ]
+        )
+
+    # --- the loop ---------------------------------------------------------------------
+    def run(self) -> None:
+        """Publish the initial state, then serve commands until stopped."""
+        self.emit(self.backend.advance(0.0))
+        self.bus.declare_alive()
+        log.info("ready (backend %s)", type(self.backend).__name__)
+        while not self.stop.is_set():
+            item = self.pending.pop(0) if self.pending else self.inbox.get(timeout_s=0.1)
+            if item is not None:
+                self.serve(item)
+
+    def serve(self, item: Received) -> None:
+        """Handle one command or e-stop message outside an action."""
+        self.last_contact = time.monotonic()
+        if item.topic is schema.ESTOP:
+            self.set_estop(bool(item.msg.data))
+            return
+        msg = item.msg
+        cmd_id, action = int(msg.command_id), str(msg.action)
+        if action == "heartbeat":
+            return
+        if action == "stop":
+            self.emit(self.backend.halt())
+            self.status(cmd_id, action, DONE)
+            return
+        if action not in schema.ACTIONS:
+            self.status(cmd_id, action, FAILED, f"unknown action {action!r}")
+            return
+        if self.estopped:
+            self.status(cmd_id, action, FAILED, "e-stop engaged")
+            return
+        try:
+            cmd = command_from_msg(msg)
+            reason = self.backend.check(cmd)
+        except (ValueError, TypeError) as exc:
+            reason = f"malformed command: {exc}"
+        if reason:
+            self.status(cmd_id, action, FAILED, reason)
+            return
+        self.execute(cmd)
+
+    def execute(self, cmd: Command) -> None:
+        """Run one accepted action to completion, interruption or failure."""
+        self.status(cmd.command_id, cmd.action, ACCEPTED)
+        start_ns = self.backend.now_ns()
+        interrupt = _Interrupt(self)
+        try:
+            if cmd.planning_charge_s > 0:
+                self.emit(self.backend.advance(cmd.planning_charge_s))
+            self.status(cmd.command_id, cmd.action, RUNNING)
+            self.emit(self.backend.execute(cmd, interrupt))
+        except BackendError as exc:
+            self.emit(self.backend.halt())
+            self.status(cmd.command_id, cmd.action, FAILED, f"robot failure: {exc}")
+            return
+        duration_s = (self.backend.now_ns() - start_ns) / 1e9
+        if interrupt.reason:
+            self.emit(self.backend.halt())
+            self.status(cmd.command_id, cmd.action, FAILED, interrupt.reason, duration_s)
+            return
+        self.status(cmd.command_id, cmd.action, DONE, duration_s=duration_s)
+
+    def set_estop(self, engaged: bool) -> None:
+        if engaged and not self.estopped:
+            log.warning("e-stop engaged: halting")
+            self.emit(self.backend.halt())
+        elif not engaged and self.estopped:
+            log.info("e-stop released")
+        self.estopped = engaged
+
+
+class _Interrupt:
+    """Checked by the backend between steps: stop, e-stop, watchdog, shutdown."""
+
+    def __init__(self, io: RobotIo) -> None:
+        self.io = io
+        self.reason = ""
+
+    def __call__(self) -> bool:
+        io = self.io
+        for item in io.inbox.drain():
+            io.last_contact = time.monotonic()
+            if item.topic is schema.ESTOP:
+                io.set_estop(bool(item.msg.data))
+                if io.estopped:
+                    self.reason = "e-stop engaged"
+            elif item.msg.action == "stop":
+                self.reason = f"stopped by command {item.msg.command_id}"
+                io.pending.append(item)  # acknowledged as done once halted
+            elif item.msg.action != "heartbeat":
+                io.status(
+                    int(item.msg.command_id),
+                    str(item.msg.action),
+                    FAILED,
+                    "busy: another command is running (send stop first)",
+                )
+        if time.monotonic() - io.last_contact > io.watchdog_s:
+            self.reason = f"watchdog: no command or heartbeat for {io.watchdog_s:.1f} s"
+        if io.stop.is_set():
+            self.reason = "robot_io shutting down"
+        return bool(self.reason)
+
+
+def make_backend(args: argparse.Namespace) -> Backend:
+    """The backend the flags ask for (imported lazily: PyBullet or the ROS 2 bridge)."""
+    if args.backend == "pybullet":
+        from services.robot_io.pybullet_backend import PyBulletBackend
+
+        return PyBulletBackend.from_scenario(args.scenario, seed=args.seed)
+    from services.robot_io.ros2_backend import Ros2Backend
+
+    return Ros2Backend.from_env(args)
+
+
+def parse_args(argv: list[str]) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="eis service robot_io", description=__doc__.split("\n")[0])
+    p.add_argument("--backend", choices=("pybullet", "ros2"), default="pybullet")
+    p.add_argument("--scenario", default="paper_fig10", help="scenario name or TOML path")
+    p.add_argument("--seed", type=int, default=None, help="noise seed (default: scenario's)")
+    p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
+    p.add_argument("--rate", type=float, default=1.0, help="realtime: sim s per wall s")
+    p.add_argument(
+        "--watchdog-s",
+        type=float,
+        default=2.0,
+        help="halt after this long without a command or heartbeat while an action runs",
+    )
+    add_bus_args(p)
+    return p.parse_args(argv)
+
+
+def main(argv: list[str]) -> int:
+    """Entry point of ``eis service robot_io``."""
+    args = parse_args(argv)
+    setup_logging("robot_io")
+    stop = stop_on_signals()
+    try:
+        backend = make_backend(args)
+    except Exception as exc:  # a bad scenario or an unreachable robot: say so and exit
+        log.error("cannot start the %s backend: %s", args.backend, exc)
+        return 1
+    try:
+        config: BusConfig = bus_config(args)
+        with Bus(config, "robot_io") as bus:
+            RobotIo(
+                backend, bus, Pacer(args.clock == "realtime", args.rate), args.watchdog_s, stop
+            ).run()
+    finally:
+        backend.close()
+    return 0
