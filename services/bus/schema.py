@@ -84,6 +84,16 @@ TOPICS: tuple[Topic, ...] = (
 
 BY_NAME: dict[str, Topic] = {t.name: t for t in TOPICS}
 
+# Frames of /tf: map -> odom -> base_link -> laser, camera (x forward, y left, z up; the
+# camera frame is rotated by the head's pan about z).
+FRAME_MAP, FRAME_ODOM, FRAME_BASE, FRAME_LASER, FRAME_CAMERA = (
+    "map",
+    "odom",
+    "base_link",
+    "laser",
+    "camera",
+)
+
 # Actions of /robot/command (RobotCommand.action).
 ACTIONS: tuple[str, ...] = ("move", "look_around", "observe", "verify", "stop", "heartbeat")
 

@@ -27,6 +27,9 @@ class Pose2D:
     y_m: float
     yaw_rad: float
     z_m: float = 0.0
+    # nose-down tilt about the frame's y axis after the yaw (ZYX); only a chain's last edge
+    # (the head camera) carries one, so composition simply passes it on
+    pitch_rad: float = 0.0
 
     def compose(self, other: Pose2D) -> Pose2D:
         """``self`` * ``other``: ``other`` expressed in ``self``'s parent frame."""
@@ -36,6 +39,7 @@ class Pose2D:
             self.y_m + s * other.x_m + c * other.y_m,
             _wrap(self.yaw_rad + other.yaw_rad),
             self.z_m + other.z_m,
+            self.pitch_rad + other.pitch_rad,
         )
 
 
@@ -52,11 +56,16 @@ def yaw_of(q: Any) -> float:
     return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
 
 
-def quaternion(yaw_rad: float) -> Any:
-    """A ``geometry_msgs/Quaternion`` for a rotation of ``yaw_rad`` about z."""
-    return codec.make(
-        "geometry_msgs/msg/Quaternion", z=math.sin(yaw_rad / 2), w=math.cos(yaw_rad / 2)
-    )
+def pitch_of(q: Any) -> float:
+    """Pitch (rotation about y, ZYX convention) of a ``geometry_msgs/Quaternion``."""
+    return math.asin(max(-1.0, min(1.0, 2.0 * (q.w * q.y - q.z * q.x))))
+
+
+def quaternion(yaw_rad: float, pitch_rad: float = 0.0) -> Any:
+    """A ``geometry_msgs/Quaternion``: yaw about z, then pitch about the new y (ZYX)."""
+    cy, sy = math.cos(yaw_rad / 2), math.sin(yaw_rad / 2)
+    cp, sp = math.cos(pitch_rad / 2), math.sin(pitch_rad / 2)
+    return codec.make("geometry_msgs/msg/Quaternion", x=-sy * sp, y=cy * sp, z=sy * cp, w=cy * cp)
 
 
 def transform_stamped(parent: str, child: str, stamp_ns: int, pose: Pose2D) -> Any:
@@ -68,7 +77,7 @@ def transform_stamped(parent: str, child: str, stamp_ns: int, pose: Pose2D) -> A
         transform=codec.make(
             "geometry_msgs/msg/Transform",
             translation=codec.make("geometry_msgs/msg/Vector3", x=pose.x_m, y=pose.y_m, z=pose.z_m),
-            rotation=quaternion(pose.yaw_rad),
+            rotation=quaternion(pose.yaw_rad, pose.pitch_rad),
         ),
     )
 
@@ -87,7 +96,7 @@ class TfBuffer:
         kept = 0
         for tf in msg.transforms:
             t, r = tf.transform.translation, tf.transform.rotation
-            pose = Pose2D(float(t.x), float(t.y), yaw_of(r), float(t.z))
+            pose = Pose2D(float(t.x), float(t.y), yaw_of(r), float(t.z), pitch_of(r))
             if all(math.isfinite(v) for v in (pose.x_m, pose.y_m, pose.yaw_rad, pose.z_m)):
                 kept += self.add(
                     tf.header.frame_id, tf.child_frame_id, stamps.to_ns(tf.header.stamp), pose
@@ -137,6 +146,7 @@ class TfBuffer:
             a.y_m + f * (b.y_m - a.y_m),
             _wrap(a.yaw_rad + f * dyaw),
             a.z_m + f * (b.z_m - a.z_m),
+            a.pitch_rad + f * (b.pitch_rad - a.pitch_rad),
         )
 
     def lookup(self, target: str, source: str, stamp_ns: int, tolerance_ns: int = 0) -> Pose2D:

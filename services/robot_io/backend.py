@@ -80,6 +80,8 @@ class CameraModel:
     cx_px: float
     cy_px: float
     height_m: float
+    forward_m: float = 0.0  # eye ahead of the pan axis
+    tilt_rad: float = 0.0  # up +, so the camera frame's pitch (nose down +) is -tilt
 
 
 @dataclass(frozen=True)
@@ -107,6 +109,11 @@ class Backend(ABC):
     @abstractmethod
     def advance(self, duration_s: float) -> Iterator[SensorEvent]:
         """Let ``duration_s`` pass without moving (lockstep planning charge); sensors run."""
+
+    @abstractmethod
+    def idle(self) -> Iterator[SensorEvent]:
+        """Sensor events produced while no action runs (a real robot streams continuously;
+        the lockstep simulator produces none). Called about every 0.1 s of wall time."""
 
     @abstractmethod
     def check(self, command: Command) -> str | None:

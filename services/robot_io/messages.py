@@ -22,7 +22,24 @@ from services.robot_io.backend import (
     SensorEvent,
 )
 
-MAP, ODOM, BASE, LASER, CAMERA = "map", "odom", "base_link", "laser", "camera"
+MAP, ODOM, BASE, LASER, CAMERA = (
+    schema.FRAME_MAP,
+    schema.FRAME_ODOM,
+    schema.FRAME_BASE,
+    schema.FRAME_LASER,
+    schema.FRAME_CAMERA,
+)
+
+
+def camera_mount(camera: CameraModel, pan_rad: float) -> Pose2D:
+    """base_link -> camera: the eye ahead of the pan axis, yawed by the pan, tilted."""
+    return Pose2D(
+        camera.forward_m * math.cos(pan_rad),
+        camera.forward_m * math.sin(pan_rad),
+        pan_rad,
+        camera.height_m,
+        -camera.tilt_rad,
+    )
 
 
 def pose_outputs(ev: PoseEvent, laser: LaserMount, camera: CameraModel) -> list[Output]:
@@ -31,7 +48,7 @@ def pose_outputs(ev: PoseEvent, laser: LaserMount, camera: CameraModel) -> list[
         transform_stamped(MAP, ODOM, ev.stamp_ns, ev.map_to_odom),
         transform_stamped(ODOM, BASE, ev.stamp_ns, ev.odom_pose),
         transform_stamped(BASE, LASER, ev.stamp_ns, Pose2D(laser.x_m, 0.0, 0.0, laser.height_m)),
-        transform_stamped(BASE, CAMERA, ev.stamp_ns, Pose2D(0.0, 0.0, ev.pan_rad, camera.height_m)),
+        transform_stamped(BASE, CAMERA, ev.stamp_ns, camera_mount(camera, ev.pan_rad)),
     ]
     p = ev.odom_pose
     odom = codec.make(

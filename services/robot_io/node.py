@@ -147,6 +147,10 @@ class RobotIo:
             item = self.pending.pop(0) if self.pending else self.inbox.get(timeout_s=0.1)
             if item is not None:
                 self.serve(item)
+            try:
+                self.emit(self.backend.idle())
+            except BackendError as exc:
+                self.status(0, "idle", FAILED, f"robot failure: {exc}")
 
     def serve(self, item: Received) -> None:
         """Handle one command or e-stop message outside an action."""

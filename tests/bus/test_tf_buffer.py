@@ -49,3 +49,16 @@ def test_message_round_trip_and_nan_ignored() -> None:
     assert yaw_of(good.transform.rotation) == pytest.approx(0.7)
     got = buf.lookup("map", "b", 5)
     assert (got.x_m, got.y_m, got.yaw_rad, got.z_m) == pytest.approx((1, 2, 0.7, 0.4))
+
+
+def test_pitch_survives_the_message() -> None:
+    from services.bus.tf_buffer import pitch_of, quaternion
+
+    q = quaternion(0.8, 0.26)
+    assert yaw_of(q) == pytest.approx(0.8) and pitch_of(q) == pytest.approx(0.26)
+    buf = TfBuffer()
+    buf.add("map", "base", 0, Pose2D(1, 0, 0.5))
+    tf = transform_stamped("base", "camera", 0, Pose2D(0, 0, 0.3, 1.4, 0.26))
+    buf.add_message(codec.make("tf2_msgs/msg/TFMessage", transforms=[tf]))
+    got = buf.lookup("map", "camera", 0)
+    assert (got.yaw_rad, got.pitch_rad, got.z_m) == pytest.approx((0.8, 0.26, 1.4))

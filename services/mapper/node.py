@@ -1,0 +1,208 @@
+"""mapper service: a free-space grid from LRF scans, unknown regions and their entry points.
+
+Inputs: ``/scan`` (sensor_msgs/LaserScan), ``/tf`` (map -> odom -> base_link -> laser),
+``/robot/status`` (an action's end: publish what has been integrated up to its stamp).
+Outputs: ``/map`` (nav_msgs/OccupancyGrid; header stamp = last integrated scan,
+``info.map_load_time`` = every observation up to it processed) and ``/mapper/regions``
+(eis_msgs/RegionArray; ``last_scan_stamp`` = the same processed-up-to stamp).
+
+Prior knowledge: the room outline and the robot radius from the scenario. Each scan's pose is
+the laser's pose on /tf at the scan's stamp (interpolated); a scan whose stamp /tf does not
+cover yet waits until /tf passes it and is dropped, with one log line, if /tf moves more than
+``POSE_WAIT_NS`` past it without covering it. Everything is a function of the input messages,
+so a replay reproduces the outputs bit for bit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from services.bus import codec, schema, stamps
+from services.bus.cli_args import add_bus_args, bus_config
+from services.bus.lifecycle import setup_logging, stop_on_signals
+from services.bus.node_runner import Output, run_handler
+from services.bus.tf_buffer import TfBuffer, TfLookupError
+from services.bus.zenoh_bus import Received
+from services.mapper.core.mapper_core import MapperConfig, MapperCore
+
+log = logging.getLogger("mapper")
+
+MAP, ODOM, BASE, LASER = schema.FRAME_MAP, schema.FRAME_ODOM, schema.FRAME_BASE, schema.FRAME_LASER
+
+POSE_WAIT_NS = 1_000_000_000  # how far /tf may run past a scan before the scan is dropped
+PUBLISH_EVERY_SCANS = 10  # live /map while moving, besides at every action's end
+TERMINAL_STATES = (2, 3)  # RobotStatus DONE, FAILED
+
+
+@dataclass
+class MapperHandler:
+    """The mapper as a message handler (see the module docstring)."""
+
+    core: MapperCore
+    name: str = "mapper"
+    inputs: tuple = (schema.SCAN, schema.TF, schema.ROBOT_STATUS)
+    outputs: tuple = (schema.MAP, schema.REGIONS)
+    requires: tuple = ()
+    tf: TfBuffer = field(default_factory=TfBuffer)
+    pending: list[Any] = field(default_factory=list)
+    last_scan_ns: int = 0
+    scans_since_publish: int = 0
+    dropped_no_pose: int = 0
+
+    def start(self) -> Sequence[Output]:
+        return ()
+
+    def tick(self, wall_s: float) -> Sequence[Output]:
+        return ()
+
+    def handle(self, received: Received) -> Sequence[Output]:
+        """Integrate scans, track poses, publish at action ends."""
+        topic, msg = received.topic, received.msg
+        if topic is schema.TF:
+            self.tf.add_message(msg)
+            return self._integrate_pending()
+        if topic is schema.SCAN:
+            self.pending.append(msg)
+            return self._integrate_pending()
+        if topic is schema.ROBOT_STATUS and msg.state in TERMINAL_STATES:
+            upto = stamps.to_ns(msg.last_sensor_stamp)
+            outputs = list(self._integrate_pending(final_ns=upto))
+            return outputs + self._publish(max(upto, self.last_scan_ns))
+        return ()
+
+    def _integrate_pending(self, final_ns: int | None = None) -> list[Output]:
+        outputs: list[Output] = []
+        keep: list[Any] = []
+        newest_tf = self.tf.latest_stamp_ns(ODOM, BASE) or 0
+        for scan in self.pending:
+            stamp_ns = stamps.to_ns(scan.header.stamp)
+            try:
+                pose = self.tf.lookup(MAP, scan.header.frame_id or LASER, stamp_ns)
+            except TfLookupError as exc:
+                too_old = newest_tf - stamp_ns > POSE_WAIT_NS
+                if too_old or (final_ns is not None and stamp_ns <= final_ns):
+                    self.dropped_no_pose += 1
+                    log.warning(
+                        "scan at %.3f s dropped: no pose (%s) [%d dropped]",
+                        stamp_ns / 1e9,
+                        exc,
+                        self.dropped_no_pose,
+                    )
+                else:
+                    keep.append(scan)
+                continue
+            self._integrate(scan, pose, stamp_ns)
+            if self.scans_since_publish >= PUBLISH_EVERY_SCANS:
+                outputs += self._publish(self.last_scan_ns)
+        self.pending = keep
+        return outputs
+
+    def _integrate(self, scan: Any, pose: Any, stamp_ns: int) -> None:
+        result = self.core.integrate_scan(
+            pose.x_m,
+            pose.y_m,
+            pose.yaw_rad,
+            np.asarray(scan.ranges),
+            float(scan.angle_min),
+            float(scan.angle_increment),
+            float(scan.range_min),
+            float(scan.range_max),
+            angle_max_rad=float(scan.angle_max),
+        )
+        if result.accepted:
+            self.last_scan_ns = max(self.last_scan_ns, stamp_ns)
+            self.scans_since_publish += 1
+
+    def _robot_xy(self, stamp_ns: int) -> tuple[float, float]:
+        try:
+            pose = self.tf.lookup(MAP, BASE, stamp_ns, tolerance_ns=10 * POSE_WAIT_NS)
+            return (pose.x_m, pose.y_m)
+        except TfLookupError:
+            return (math.nan, math.nan)
+
+    def _publish(self, upto_ns: int) -> list[Output]:
+        """/map and /mapper/regions as of now, acknowledging everything up to ``upto_ns``."""
+        self.scans_since_publish = 0
+        occ = self.core.occupancy_map()
+        g = occ.geometry
+        info = codec.make(
+            "nav_msgs/msg/MapMetaData",
+            map_load_time=stamps.from_ns(upto_ns),
+            resolution=g.resolution_m,
+            width=g.width,
+            height=g.height,
+            origin=codec.make(
+                "geometry_msgs/msg/Pose",
+                position=codec.make("geometry_msgs/msg/Point", x=g.origin_x_m, y=g.origin_y_m),
+                orientation=codec.make("geometry_msgs/msg/Quaternion", w=1.0),
+            ),
+        )
+        grid = codec.make(
+            schema.MAP.type,
+            header=stamps.header(self.last_scan_ns, MAP),
+            info=info,
+            data=np.asarray(occ.data, dtype=np.int8).ravel(),
+        )
+        robot_xy = self._robot_xy(upto_ns)
+        regions_msgs: list[Any] = []
+        if all(math.isfinite(v) for v in robot_xy):
+            regions, _ = self.core.unknown_regions(robot_xy)
+            for r in regions:
+                regions_msgs.append(
+                    codec.make(
+                        "eis_msgs/msg/Region",
+                        id=int(r.region_id),
+                        area_m2=float(r.area_m2),
+                        centroid=_point(r.centroid_m),
+                        entry_points=[_point(p) for p in np.asarray(r.entry_points_m)],
+                    )
+                )
+        region_array = codec.make(
+            schema.REGIONS.type,
+            header=stamps.header(self.last_scan_ns, MAP),
+            last_scan_stamp=stamps.from_ns(upto_ns),
+            unknown_area_m2=float(sum(r.area_m2 for r in regions_msgs)),
+            regions=regions_msgs,
+        )
+        return [Output(schema.MAP, grid), Output(schema.REGIONS, region_array)]
+
+
+def _point(xy: Sequence[float]) -> Any:
+    return codec.make("geometry_msgs/msg/Point", x=float(xy[0]), y=float(xy[1]))
+
+
+def parse_args(argv: list[str]) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="eis service mapper", description=__doc__.split("\n")[0])
+    p.add_argument("--scenario", default="paper_fig10", help="scenario: the room prior")
+    p.add_argument("--resolution-m", type=float, default=0.05, help="grid cell size")
+    add_bus_args(p)
+    return p.parse_args(argv)
+
+
+def build_handler(argv: list[str]) -> MapperHandler:
+    """A fresh mapper for these flags (also what ``eis replay`` builds)."""
+    from sim.scenario import load_scenario
+
+    args = parse_args(argv)
+    scenario = load_scenario(args.scenario)
+    config = MapperConfig(resolution_m=args.resolution_m, robot_radius_m=scenario.robot.radius_m)
+    return MapperHandler(MapperCore(scenario.room.outline_m, config))
+
+
+def main(argv: list[str]) -> int:
+    """Entry point of ``eis service mapper``."""
+    setup_logging("mapper")
+    stop = stop_on_signals()
+    try:
+        handler = build_handler(argv)
+    except Exception as exc:
+        log.error("cannot start: %s", exc)
+        return 1
+    return run_handler(handler, bus_config(parse_args(argv)), stop)
