@@ -1,0 +1,108 @@
+"""Simulator speed: LRF scan, 640x480 render, real-time factor of a walk with sensors on.
+
+Run:  python benchmarks/sim.py [--scenario paper_fig10] [--repeats 20] [--walk-s 60]
+
+Prints the median scan time (1081 beams), the median render time (raw getCameraImage and the
+full SimRobot.render with depth conversion and noise), and the real-time factor (sim seconds
+per wall second) of a scripted walk with the LRF at its rate (10 Hz) and the camera at its
+walking rate (1 Hz). Wall-clock timing lives only here, never in sim/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+# this file is itself named sim.py: drop its folder from the path so `import sim` finds the
+# package, not this script
+_HERE = Path(__file__).resolve().parent
+sys.path[:] = [e for e in sys.path if Path(e or ".").resolve() != _HERE]
+
+import numpy as np  # noqa: E402
+import pybullet as p  # noqa: E402
+
+from sim.robot import SimRobot  # noqa: E402
+from sim.scenario import load_scenario  # noqa: E402
+from sim.world import World  # noqa: E402
+
+WALK = [(3.5, 2.6), (6.45, 2.6), (6.45, 4.9), (5.0, 4.9), (6.45, 4.9), (6.45, 2.6), (3.5, 2.6),
+        (0.6, 2.75)]
+
+
+def _median_ms(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - t0) * 1e3)
+    return statistics.median(times)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="paper_fig10")
+    ap.add_argument("--repeats", type=int, default=20)
+    ap.add_argument("--walk-s", type=float, default=60.0)
+    args = ap.parse_args()
+
+    scenario = load_scenario(args.scenario)
+    t0 = time.perf_counter()
+    with World(scenario) as world:
+        build_ms = (time.perf_counter() - t0) * 1e3
+        robot = SimRobot(world, np.random.default_rng(scenario.seed))
+        lrf, cam = scenario.sensors.lrf, scenario.sensors.camera
+        scan_ms = _median_ms(robot.scan, args.repeats)
+        cp = robot.camera_pose()
+        view = p.computeViewMatrix(cp.eye_m.tolist(), (cp.eye_m + cp.rotation[:, 2]).tolist(),
+                                   (-cp.rotation[:, 1]).tolist(), physicsClientId=world.client)
+        raw_ms = _median_ms(
+            lambda: p.getCameraImage(cam.width_px, cam.height_px, view, robot.camera._proj,
+                                     shadow=0, lightDirection=[0.4, 0.3, 1.0],
+                                     renderer=p.ER_TINY_RENDERER,
+                                     physicsClientId=world.client),
+            max(5, args.repeats // 2),
+        )
+        render_ms = _median_ms(robot.render, max(5, args.repeats // 2))
+
+        # scripted walk, sensors at their rates, until walk_s of sim time
+        n_scans = n_frames = 0
+        next_scan = next_frame = 0.0
+        t_wall = time.perf_counter()
+        t_start = robot.clock.now_s
+        path = list(WALK)
+        while robot.clock.now_s - t_start < args.walk_s:
+            for state in robot.step_along(path):
+                if state.t_s >= next_scan - 1e-9:
+                    robot.scan()
+                    n_scans += 1
+                    next_scan += 1.0 / lrf.rate_hz
+                if state.t_s >= next_frame - 1e-9:
+                    robot.render()
+                    n_frames += 1
+                    next_frame += 1.0 / cam.rate_walking_hz
+                if state.t_s - t_start >= args.walk_s:
+                    break
+            path = path[::-1][1:] + [path[-1]] if robot.clock.now_s - t_start < args.walk_s \
+                else path
+        wall_s = time.perf_counter() - t_wall
+        sim_s = robot.clock.now_s - t_start
+
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"scenario {args.scenario}: world build {build_ms:.0f} ms (load avg {load:.1f})")
+    print(f"LRF scan, {lrf.fov_deg:.0f} deg / {lrf.step_deg} deg = {robot.lrf.angles_rad.size} "
+          f"beams: {scan_ms:.2f} ms median of {args.repeats}")
+    print(f"render {cam.width_px}x{cam.height_px} TinyRenderer: getCameraImage {raw_ms:.1f} ms, "
+          f"SimRobot.render (rgb + noisy depth) {render_ms:.1f} ms")
+    print(f"walk: {sim_s:.1f} sim s with {n_scans} scans ({lrf.rate_hz:g} Hz) and {n_frames} "
+          f"frames ({cam.rate_walking_hz:g} Hz) in {wall_s:.2f} wall s -> "
+          f"real-time factor {sim_s / wall_s:.1f}x")
+    print("reproduce: python benchmarks/sim.py " + " ".join(
+        f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items()))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,258 @@
+"""The robot's sensors in a World's PyBullet client: LRF, head camera, odometry.
+
+Conventions (ROS-like, so robot_io can publish them unchanged):
+
+* Poses are ``(x_m, y_m, yaw_rad)`` in the map frame.
+* LRF (`sensor_msgs/LaserScan`): beam k has angle ``angle_min + k * increment`` in the robot
+  frame, ``angle_min = -fov/2``, counter-clockwise; the beams start at the robot's centre at
+  ``height_m`` and never hit the robot (it is in its own collision group). Ranges follow
+  REP 117: ``+inf`` = no return within ``range_max``, ``-inf`` = closer than ``range_min``;
+  every finite range lies in ``[range_min, range_max]``. Noise: ``N(0, noise_sigma_m^2)``
+  added to each finite true range, from the Generator passed in.
+* Head camera: pinhole, square pixels, ``fx = fy = (W/2) / tan(hfov/2)``, principal point
+  ``((W-1)/2, (H-1)/2)`` (OpenCV pixel-centre convention); the vertical FOV given to
+  ``computeProjectionMatrixFOV`` is ``2 atan((H/2) / fy)``. The eye sits
+  :data:`CAMERA_FORWARD_M` ahead of the neck axis, at ``height_m``, turned by the head pan
+  and tilted by ``tilt`` (negative = down). TinyRenderer, ``shadow=0``, explicit light.
+  Depth (metres along the optical axis, registered to the RGB) gets ``N(0, (k z^2)^2)`` noise;
+  pixels that see nothing are ``+inf``.
+* Odometry: the true motion plus a seeded random-walk drift (per step of length ds the xy
+  error gains ``N(0, sigma^2 ds)`` per axis and the yaw ``N(0, sigma^2 ds)`` rad).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import pybullet as p
+
+from sim.geometry import wrap_angle_rad
+from sim.scenario import CameraSpec, LrfSpec, OdometrySpec
+from sim.world import SENSOR_RAY_MASK
+
+Pose2 = tuple[float, float, float]
+
+CAMERA_FORWARD_M = 0.12
+"""Eye offset ahead of the neck axis (outside the head, so the body is never in view)."""
+
+CAMERA_NEAR_M = 0.05
+CAMERA_FAR_M = 25.0
+LIGHT_DIRECTION = (0.4, 0.3, 1.0)
+"""Fixed light (pybullet's lightDirection persists between calls, so always pass it)."""
+
+
+def check_pose(pose: Pose2) -> Pose2:
+    """Return the pose as floats; ValueError if it is not 3 finite numbers."""
+    try:
+        x, y, yaw = (float(v) for v in pose)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"pose must be (x_m, y_m, yaw_rad), got {pose!r}") from exc
+    if not all(math.isfinite(v) for v in (x, y, yaw)):
+        raise ValueError(f"pose must be finite, got {pose!r}")
+    return x, y, yaw
+
+
+class Lrf:
+    """A planar laser range finder (``rayTestBatch``) in a World's client."""
+
+    def __init__(self, spec: LrfSpec, client: int) -> None:
+        self.spec = spec
+        self.client = client
+        self.angle_min_rad = -math.radians(spec.fov_deg) / 2.0
+        self.angle_increment_rad = math.radians(spec.step_deg)
+        self.angles_rad = self.angle_min_rad + self.angle_increment_rad * np.arange(spec.n_beams)
+        self.angle_max_rad = float(self.angles_rad[-1])
+
+    def true_ranges(self, pose: Pose2) -> np.ndarray:
+        """Noise-free ranges (REP 117 conventions) from a pose."""
+        x, y, yaw = check_pose(pose)
+        a = self.angles_rad + yaw
+        h = self.spec.height_m
+        origin = np.array([x, y, h])
+        dirs = np.stack([np.cos(a), np.sin(a), np.zeros_like(a)], axis=1)
+        starts = np.broadcast_to(origin, dirs.shape)
+        ends = origin + dirs * self.spec.range_max_m
+        hits = p.rayTestBatch(
+            starts.tolist(), ends.tolist(), collisionFilterMask=SENSOR_RAY_MASK,
+            physicsClientId=self.client,
+        )
+        frac = np.array([hit[2] if hit[0] >= 0 else np.inf for hit in hits])
+        ranges = frac * self.spec.range_max_m
+        return self._conventions(ranges)
+
+    def scan(self, pose: Pose2, rng: np.random.Generator | None) -> np.ndarray:
+        """Ranges with Gaussian noise (none if rng is None), REP 117 conventions."""
+        ranges = self.true_ranges(pose)
+        if rng is not None and self.spec.noise_sigma_m > 0.0:
+            noise = rng.normal(0.0, self.spec.noise_sigma_m, ranges.shape)
+            finite = np.isfinite(ranges)
+            ranges = np.where(finite, ranges + noise, ranges)
+            ranges = self._conventions(ranges)
+        return ranges.astype(np.float32)
+
+    def _conventions(self, ranges: np.ndarray) -> np.ndarray:
+        out = ranges.astype(float).copy()
+        out[out > self.spec.range_max_m] = np.inf
+        out[out < self.spec.range_min_m] = -np.inf
+        return out
+
+
+@dataclass(frozen=True)
+class CameraInfo:
+    """Pinhole intrinsics (sensor_msgs/CameraInfo fields, no distortion)."""
+
+    width_px: int
+    height_px: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+
+    @property
+    def k(self) -> list[float]:
+        """Row-major 3x3 camera matrix K."""
+        return [self.fx, 0.0, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0]
+
+    @property
+    def p(self) -> list[float]:
+        """Row-major 3x4 projection matrix P (monocular: [K | 0])."""
+        return [self.fx, 0.0, self.cx, 0.0, 0.0, self.fy, self.cy, 0.0, 0.0, 0.0, 1.0, 0.0]
+
+    @property
+    def vfov_rad(self) -> float:
+        """Vertical field of view."""
+        return 2.0 * math.atan((self.height_px / 2.0) / self.fy)
+
+
+@dataclass(frozen=True)
+class CameraPose:
+    """Camera eye position and optical-frame axes in the map frame.
+
+    ``rotation`` columns are the optical frame's x (right), y (down), z (forward) axes, so
+    ``p_map = eye_m + rotation @ p_optical``.
+    """
+
+    eye_m: np.ndarray
+    rotation: np.ndarray
+
+    def project(self, info: CameraInfo, pts_map: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel coordinates (N, 2) and depths (N,) of map points (depth <= 0: behind)."""
+        pts = np.atleast_2d(np.asarray(pts_map, dtype=float))
+        cam = (pts - self.eye_m) @ self.rotation
+        z = cam[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = info.fx * cam[:, 0] / z + info.cx
+            v = info.fy * cam[:, 1] / z + info.cy
+        return np.stack([u, v], axis=1), z
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One rendered camera frame."""
+
+    rgb: np.ndarray  # HxWx3 uint8
+    depth_m: np.ndarray  # HxW float32, +inf where nothing is seen
+    segmentation: np.ndarray  # HxW int32 body unique id (-1 = none)
+    camera_pose: CameraPose
+
+
+class HeadCamera:
+    """The head camera rendered with TinyRenderer in a World's client."""
+
+    def __init__(self, spec: CameraSpec, client: int) -> None:
+        self.spec = spec
+        self.client = client
+        w, h = spec.width_px, spec.height_px
+        fx = (w / 2.0) / math.tan(math.radians(spec.hfov_deg) / 2.0)
+        self.info = CameraInfo(w, h, fx, fx, (w - 1) / 2.0, (h - 1) / 2.0)
+        self._proj = p.computeProjectionMatrixFOV(
+            fov=math.degrees(self.info.vfov_rad), aspect=w / h, nearVal=CAMERA_NEAR_M,
+            farVal=CAMERA_FAR_M, physicsClientId=client,
+        )
+
+    def pose(self, robot_pose: Pose2, pan_rad: float = 0.0, tilt_rad: float | None = None
+             ) -> CameraPose:
+        """Camera pose for a robot pose, head pan (left +) and tilt (up +)."""
+        x, y, yaw = check_pose(robot_pose)
+        tilt = math.radians(self.spec.tilt_deg) if tilt_rad is None else float(tilt_rad)
+        pan = float(pan_rad)
+        if not (math.isfinite(pan) and math.isfinite(tilt)):
+            raise ValueError(f"pan/tilt must be finite, got {pan_rad!r}, {tilt_rad!r}")
+        heading = yaw + pan
+        ch, sh, ct, st = math.cos(heading), math.sin(heading), math.cos(tilt), math.sin(tilt)
+        forward = np.array([ch * ct, sh * ct, st])
+        right = np.array([sh, -ch, 0.0])
+        down = np.cross(forward, right)
+        eye = np.array([x + CAMERA_FORWARD_M * ch, y + CAMERA_FORWARD_M * sh,
+                        self.spec.height_m])
+        return CameraPose(eye, np.stack([right, down, forward], axis=1))
+
+    def render(self, robot_pose: Pose2, pan_rad: float = 0.0, tilt_rad: float | None = None,
+               rng: np.random.Generator | None = None) -> Frame:
+        """Render RGB + registered depth (noisy if rng is given) from the head camera."""
+        cam = self.pose(robot_pose, pan_rad, tilt_rad)
+        ss = self.spec.supersample
+        w, h = self.info.width_px * ss, self.info.height_px * ss
+        forward = cam.rotation[:, 2]
+        up = -cam.rotation[:, 1]
+        view = p.computeViewMatrix(cam.eye_m.tolist(), (cam.eye_m + forward).tolist(),
+                                   up.tolist(), physicsClientId=self.client)
+        _, _, rgba, depth_buf, seg = p.getCameraImage(
+            w, h, viewMatrix=view, projectionMatrix=self._proj, shadow=0,
+            lightDirection=list(LIGHT_DIRECTION), lightAmbientCoeff=0.6,
+            lightDiffuseCoeff=0.4, lightSpecularCoeff=0.0,
+            renderer=p.ER_TINY_RENDERER,
+            physicsClientId=self.client,
+        )
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3]
+        buf = np.asarray(depth_buf, dtype=np.float32).reshape(h, w)
+        seg = np.asarray(seg, dtype=np.int32).reshape(h, w)
+        near, far = CAMERA_NEAR_M, CAMERA_FAR_M
+        background = buf >= np.float32(1.0 - 1e-6)
+        depth = np.float32(far * near) / (np.float32(far) - np.float32(far - near) * buf)
+        if ss > 1:
+            size = (self.info.width_px, self.info.height_px)
+            rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+            depth = depth[ss // 2 :: ss, ss // 2 :: ss]
+            background = background[ss // 2 :: ss, ss // 2 :: ss]
+            seg = seg[ss // 2 :: ss, ss // 2 :: ss]
+        if rng is not None and self.spec.depth_noise_k > 0.0:
+            sigma = np.float32(self.spec.depth_noise_k) * depth * depth
+            depth = depth + rng.standard_normal(depth.shape, dtype=np.float32) * sigma
+            np.maximum(depth, np.float32(near), out=depth)
+        depth[background] = np.inf
+        seg = np.where(seg < 0, -1, seg & ((1 << 24) - 1))
+        return Frame(np.ascontiguousarray(rgb), np.ascontiguousarray(depth), seg, cam)
+
+
+class Odometry:
+    """Dead-reckoned pose: true increments plus an optional seeded random-walk drift."""
+
+    def __init__(self, spec: OdometrySpec, start_pose: Pose2, rng: np.random.Generator) -> None:
+        self.spec = spec
+        self.rng = rng
+        self.pose: Pose2 = check_pose(start_pose)
+        self.distance_m = 0.0
+
+    def update(self, old_true: Pose2, new_true: Pose2) -> Pose2:
+        """Apply the true motion old -> new (expressed in the robot frame) plus drift."""
+        x0, y0, t0 = old_true
+        x1, y1, t1 = new_true
+        c, s = math.cos(t0), math.sin(t0)
+        dx_r = c * (x1 - x0) + s * (y1 - y0)
+        dy_r = -s * (x1 - x0) + c * (y1 - y0)
+        dyaw = wrap_angle_rad(t1 - t0)
+        ds = math.hypot(dx_r, dy_r)
+        sigma = self.spec.drift_sigma_per_m
+        if sigma > 0.0 and ds > 0.0:
+            ex, ey, eyaw = self.rng.normal(0.0, sigma * math.sqrt(ds), 3)
+            dx_r, dy_r, dyaw = dx_r + ex, dy_r + ey, dyaw + eyaw
+        ox, oy, oyaw = self.pose
+        co, so = math.cos(oyaw), math.sin(oyaw)
+        self.pose = (ox + co * dx_r - so * dy_r, oy + so * dx_r + co * dy_r,
+                     wrap_angle_rad(oyaw + dyaw))
+        self.distance_m += ds
+        return self.pose

@@ -1,0 +1,174 @@
+"""LRF and head camera against ground truth: geometry, noise model, bearings, sharpness."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from sim.textures import CLASS_COLOURS, face_texture
+from sim.viewpoints import viewpoint_for_face
+
+
+def _expected_ranges(world, lrf, pose, ray_cast):
+    obstacles = [o.corners_m for o in world.obstacles_at(lrf.spec.height_m)]
+    ang = lrf.angles_rad + pose[2]
+    return ray_cast(obstacles, np.asarray(pose[:2]), ang, lrf.spec.range_max_m)
+
+
+@pytest.mark.parametrize("pose", [(0.5, 2.75, 0.0), (2.0, 2.0, 0.7), (6.45, 4.5, -2.0)])
+def test_lrf_matches_room_geometry(fig10_world, pose, ray_cast):
+    world, robot = fig10_world
+    lrf = robot.lrf
+    assert lrf.angles_rad.size == 1081
+    assert lrf.angle_min_rad == pytest.approx(-math.radians(135))
+    assert lrf.angle_max_rad == pytest.approx(math.radians(135))
+    expected = _expected_ranges(world, lrf, pose, ray_cast)
+    true = lrf.true_ranges(pose)
+    noisy = robot.scan(pose)
+    assert np.mean(np.isinf(true) == np.isinf(expected)) > 0.995
+    fin = np.isfinite(expected) & np.isfinite(true)
+    # beams grazing a corner exactly may hit either edge: allow a handful
+    assert np.mean(np.abs(true[fin] - expected[fin]) < 2e-3) > 0.995
+    sigma = world.scenario.sensors.lrf.noise_sigma_m
+    err = noisy[fin] - expected[fin]
+    assert np.mean(np.abs(err) < 4 * sigma + 2e-3) > 0.995
+    assert np.std(err) == pytest.approx(sigma, rel=0.15)
+    assert noisy.dtype == np.float32
+
+
+def test_lrf_conventions_and_no_self_hits(fig10_world):
+    world, robot = fig10_world
+    lrf = robot.lrf
+    # robot (with its legs at the LRF height) standing at the start: nothing closer than walls
+    ranges = robot.scan()
+    assert np.all(np.isfinite(ranges))
+    assert np.min(ranges) > 0.5
+    # facing out of the door: the middle beams see nothing within range_max -> +inf
+    out = lrf.true_ranges((0.5, 2.75, math.pi))
+    mid = np.abs(lrf.angles_rad) < math.radians(10)
+    assert np.all(np.isposinf(out[mid]))
+    # 5 cm from a wall: the beam towards it is below range_min -> -inf
+    close = lrf.true_ranges((3.0, 0.05, 0.0))
+    assert np.isneginf(close[np.argmin(np.abs(lrf.angles_rad + math.pi / 2))])
+    finite = close[np.isfinite(close)]
+    assert finite.min() >= lrf.spec.range_min_m and finite.max() <= lrf.spec.range_max_m
+    for bad in [(np.nan, 0, 0), (1, 2), "xy", (1, 2, np.inf)]:
+        with pytest.raises(ValueError):
+            lrf.true_ranges(bad)
+
+
+def test_camera_info(fig10_world):
+    _, robot = fig10_world
+    info = robot.camera_info()
+    assert (info.width_px, info.height_px) == (640, 480)
+    assert info.fx == pytest.approx(320 / math.tan(math.radians(30)))
+    assert info.fy == info.fx and (info.cx, info.cy) == (319.5, 239.5)
+    assert math.degrees(info.vfov_rad) == pytest.approx(46.83, abs=0.01)
+    assert len(info.k) == 9 and len(info.p) == 12
+
+
+def _class_mask(rgb, cls):
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
+    ref = cv2.cvtColor(np.uint8([[CLASS_COLOURS[cls]]]), cv2.COLOR_RGB2HSV)[0, 0]
+    dh = np.abs(hsv[..., 0].astype(int) - int(ref[0]))
+    dh = np.minimum(dh, 180 - dh)
+    return (dh <= 6) & (hsv[..., 1] >= 60) & (hsv[..., 2] >= 40)
+
+
+def test_look_around_sees_all_classes_at_true_bearings(fig10_world, fig10):
+    world, robot = fig10_world
+    info = robot.camera_info()
+    seen = {}
+    for pan_deg in range(-90, 91, 30):
+        pan = math.radians(pan_deg)
+        frame = robot.render_frame(pan_rad=pan)
+        for o in world.object_poses():
+            mask = _class_mask(frame.rgb, o.class_name)
+            n, labels, stats, cents = cv2.connectedComponentsWithStats(mask.astype(np.uint8))
+            if n < 2:
+                continue
+            big = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+            if stats[big, cv2.CC_STAT_AREA] < 200:
+                continue
+            x0, w = stats[big, cv2.CC_STAT_LEFT], stats[big, cv2.CC_STAT_WIDTH]
+            if x0 <= 0 or x0 + w >= info.width_px:  # cut by the image border
+                continue
+            uv, z = frame.camera_pose.project(info, np.array([o.center_m]))
+            assert z[0] > 0
+            blob_bearing = pan - math.atan((cents[big][0] - info.cx) / info.fx)
+            true_bearing = pan - math.atan((uv[0, 0] - info.cx) / info.fx)
+            # the blob is the object's own pixels (segmentation agrees)
+            assert np.mean(frame.segmentation[labels == big] == o.body_id) > 0.95
+            seen[o.id] = (blob_bearing, true_bearing, pan_deg)
+    assert set(seen) == {"A", "B", "C"}
+    for oid, (blob, true, _) in seen.items():
+        assert abs(math.degrees(blob - true)) < 2.0, (oid, seen[oid])
+        o = next(x for x in fig10.objects if x.id == oid)
+        geo_bearing = math.atan2(o.position_m[1] - 2.75, o.position_m[0] - 0.5)
+        assert abs(math.degrees(true - geo_bearing)) < 2.0
+
+
+def _sift_inliers(img, ref):
+    sift = cv2.SIFT_create()
+    kq, dq = sift.detectAndCompute(cv2.cvtColor(img, cv2.COLOR_RGB2GRAY), None)
+    kr, dr = sift.detectAndCompute(cv2.cvtColor(ref, cv2.COLOR_RGB2GRAY), None)
+    good = [m for m, n in cv2.BFMatcher().knnMatch(dq, dr, k=2) if m.distance < 0.75 * n.distance]
+    if len(good) < 4:
+        return 0, None
+    src = np.float32([kq[m.queryIdx].pt for m in good])
+    dst = np.float32([kr[m.trainIdx].pt for m in good])
+    h, mask = cv2.findHomography(src, dst, cv2.RANSAC, 5.0)
+    return int(mask.sum()), h
+
+
+@pytest.mark.parametrize("oid", ["A", "B", "C"])
+def test_face_texture_sharp_at_one_metre(fig10_world, oid):
+    world, robot = fig10_world
+    obj = next(o for o in world.object_poses() if o.id == oid)
+    free = [f for f in range(4) if robot.pose_problem(viewpoint_for_face(obj, f, 1.0)[0][:2])
+            is None]
+    assert free, "no free viewpoint 1 m in front of any side face"
+    face = free[0]
+    pose, tilt = viewpoint_for_face(obj, face, 1.0)
+    frame = robot.render_frame(pose=pose, pan_rad=0.0, tilt_rad=tilt)
+    cv2.imwrite(f"/tmp/sim_face_{oid}{face}_1m.png", frame.rgb[:, :, ::-1])
+    ref = face_texture(obj.class_name, face)
+    n, h = _sift_inliers(frame.rgb, ref)
+    assert n >= 50
+    assert np.linalg.det(h[:2, :2]) > 0  # not mirrored
+    # the face is upright: the image point above the face centre maps above it in the texture
+    info = robot.camera_info()
+    centre = np.array([[info.cx, info.cy, 1.0], [info.cx, info.cy - 40, 1.0]]) @ h.T
+    centre = centre[:, :2] / centre[:, 2:]
+    assert centre[1, 1] < centre[0, 1]
+    # a wrong class's texture does not match
+    other = "B" if obj.class_name != "B" else "A"
+    assert max(_sift_inliers(frame.rgb, face_texture(other, f))[0] for f in range(6)) < 12
+    # depth at the image centre: the face, ~1 m away along the optical axis
+    z = float(np.median(frame.depth_m[230:250, 310:330]))
+    assert z == pytest.approx(1.0 / math.cos(tilt), abs=0.08)
+
+
+def test_depth_noise_model(fig10_world):
+    world, robot = fig10_world
+    pose = (2.0, 2.75, 0.0)
+    clean = robot.camera.render(pose, 0.0, None, rng=None).depth_m
+    noisy = robot.render(pose=pose, pan_rad=0.0)[1]
+    fin = np.isfinite(clean)
+    assert np.array_equal(fin, np.isfinite(noisy))
+    k = world.scenario.sensors.camera.depth_noise_k
+    z = clean[fin].astype(float)
+    ratio = (noisy[fin] - z) / (k * z**2)
+    assert np.std(ratio) == pytest.approx(1.0, rel=0.05)
+    assert abs(np.mean(ratio)) < 0.02
+    # the depth is metric: the floor pixel row under the camera matches the geometry
+    info = robot.camera_info()
+    tilt = math.radians(world.scenario.sensors.camera.tilt_deg)
+    v = info.height_px - 1
+    ray_down = math.atan((v - info.cy) / info.fy) - tilt  # angle below horizontal
+    floor_range = world.scenario.sensors.camera.height_m / math.sin(ray_down)
+    z_expected = floor_range * math.cos(math.atan((v - info.cy) / info.fy))
+    assert float(np.median(clean[v, 300:340])) == pytest.approx(z_expected, rel=0.01)

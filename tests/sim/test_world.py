@@ -1,0 +1,119 @@
+"""World construction and ground truth: occupancy grid, poses, mesh, hidden closet."""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as p
+import pytest
+
+from sim import geometry as geo
+from sim.world import OCC_FREE, OCC_OCCUPIED, OCC_OUTSIDE, SENSOR_RAY_MASK, World, box_mesh
+
+CLOSET = [(4.15, 3.15), (5.85, 3.15), (5.85, 5.5), (4.15, 5.5)]  # paper_fig10's unknown region
+
+
+def test_ground_truth_occupancy(fig10_world):
+    world, _ = fig10_world
+    g = world.ground_truth_occupancy(0.05)
+    assert g.height_m == world.scenario.sensors.lrf.height_m
+    res2 = g.resolution_m**2
+
+    def at(x, y):
+        i, j = g.cell_of((x, y))
+        return g.data[i, j]
+
+    assert at(0.5, 2.75) == OCC_FREE  # start
+    assert at(4.1, 4.0) == OCC_OCCUPIED  # partition W1
+    assert at(3.9, 0.7) == OCC_OCCUPIED  # table under A
+    assert at(5.0, 4.0) == OCC_FREE  # inside the closet
+    assert at(-0.04, 1.0) == OCC_OUTSIDE and at(7.04, 5.0) == OCC_OUTSIDE
+    known = np.count_nonzero(g.data != OCC_OUTSIDE) * res2
+    assert known == pytest.approx(7.0 * 5.5, abs=0.05)
+    occupied = np.count_nonzero(g.data == OCC_OCCUPIED) * res2
+    tables = 3 * 0.36
+    partitions = 0.1 * (2.4 + 1.9 + 1.2)
+    assert occupied == pytest.approx(tables + partitions, abs=0.15)
+    # at 0.9 m the boxes on the tables cut the plane as well
+    g9 = world.ground_truth_occupancy(0.05, height_m=0.9)
+    i, j = g9.cell_of((3.9, 0.7))
+    assert g9.data[i, j] == OCC_OCCUPIED
+    for bad in (0.0, float("nan"), -1.0):
+        with pytest.raises(ValueError):
+            world.ground_truth_occupancy(bad)
+
+
+def test_object_poses(fig10_world, fig10):
+    world, _ = fig10_world
+    poses = {o.id: o for o in world.object_poses()}
+    assert set(poses) == {"A", "B", "C"}
+    for o in fig10.objects:
+        gt = poses[o.id]
+        size = fig10.classes[o.class_name].size_m
+        assert gt.center_m == pytest.approx((*o.position_m, o.z_m + size[2] / 2))
+        pos, quat = p.getBasePositionAndOrientation(gt.body_id, physicsClientId=world.client)
+        assert pos == pytest.approx(gt.center_m)
+        assert p.getEulerFromQuaternion(quat)[2] == pytest.approx(o.yaw_rad)
+    assert world.room_polygon_m == fig10.room.outline_m
+
+
+def test_box_mesh_uvs_and_winding():
+    m = box_mesh((0.4, 0.3, 0.2), (768, 512), 256)
+    v = np.asarray(m["vertices"])
+    assert v.shape == (24, 3) and len(m["indices"]) == 36
+    uv = np.asarray(m["uvs"])
+    assert uv.min() > 0 and uv.max() < 1
+    assert np.allclose(np.abs(v).max(axis=0), [0.2, 0.15, 0.1])
+    n = np.asarray(m["normals"])
+    for t in range(12):  # every triangle is counter-clockwise seen from outside
+        a, b, c = (v[i] for i in m["indices"][3 * t: 3 * t + 3])
+        assert np.dot(np.cross(b - a, c - a), n[m["indices"][3 * t]]) > 0
+
+
+def test_close_is_idempotent(fig10):
+    w = World(fig10)
+    cid = w.client
+    w.close()
+    w.close()
+    assert not p.isConnected(physicsClientId=cid)
+
+
+def _visible_closet_points(world, viewpoints, height_m=1.4, n_rays=720):
+    """Count ray samples that enter the closet from the viewpoints (walls block at 1.4 m)."""
+    ang = np.linspace(-np.pi, np.pi, n_rays, endpoint=False)
+    inner = [(x + (0.03 if x < 5 else -0.03), y + (0.03 if y < 5 else -0.03)) for x, y in CLOSET]
+    count = 0
+    for vx, vy in viewpoints:
+        starts = [[vx, vy, height_m]] * n_rays
+        ends = [[vx + 10 * np.cos(a), vy + 10 * np.sin(a), height_m] for a in ang]
+        hits = p.rayTestBatch(starts, ends, collisionFilterMask=SENSOR_RAY_MASK,
+                              physicsClientId=world.client)
+        frac = np.array([h[2] for h in hits])
+        steps = np.linspace(0, 1, 200)[None, :] * frac[:, None] * 10.0
+        xs = vx + np.cos(ang)[:, None] * steps
+        ys = vy + np.sin(ang)[:, None] * steps
+        pts = np.stack([xs.ravel(), ys.ravel()], axis=1)
+        count += int(geo.points_in_polygon(pts, inner).sum())
+    return count
+
+
+def test_closet_hidden_from_start_and_object_viewpoints(fig10_world, fig10):
+    world, robot = fig10_world
+    assert _visible_closet_points(world, [fig10.robot.start_m]) == 0
+    # every free position within the 3 m recognisable range of an object (0.25 m grid),
+    # outside the closet and its corridor (x > 5.95 is where the robot must go to see in)
+    free_views = []
+    for x in np.arange(0.3, 5.9, 0.25):
+        for y in np.arange(0.3, 5.3, 0.25):
+            if geo.point_in_polygon((x, y), CLOSET) or (x > 4.0 and y > 3.0):
+                continue
+            near = any(np.hypot(x - o.position_m[0], y - o.position_m[1]) <= 3.0
+                       for o in fig10.objects)
+            if near and min(geo.point_rect_distance_m((x, y), o.corners_m)
+                            for o in world.obstacles) > 0.3:
+                free_views.append((x, y))
+    assert len(free_views) > 100
+    assert _visible_closet_points(world, free_views) == 0
+    # ...but it is visible once the robot stands in the corridor in front of the doorway
+    assert _visible_closet_points(world, [(6.45, 4.9)]) > 1000
+    area = abs(geo.polygon_area_m2(CLOSET))
+    assert area == pytest.approx(4.0, abs=0.01)
