@@ -75,6 +75,13 @@ class Pacer:
         if due > now:
             stop.wait(due - now)
 
+    def lag_s(self, stamp_ns: int) -> float:
+        """How far sim time at ``stamp_ns`` is behind wall time (realtime; 0 in lockstep)."""
+        if not self.realtime or self._origin is None:
+            return 0.0
+        elapsed_s = (time.monotonic() - self._origin[1]) * self.rate
+        return elapsed_s - (stamp_ns - self._origin[0]) / 1e9
+
 
 class RobotIo:
     """The command loop around a backend (see the module docstring)."""
@@ -149,6 +156,9 @@ class RobotIo:
                 self.serve(item)
             try:
                 self.emit(self.backend.idle())
+                lag_s = self.pacer.lag_s(self.backend.now_ns())
+                if lag_s > 0.05:  # realtime: time passes while the robot stands
+                    self.emit(self.backend.advance(lag_s))
             except BackendError as exc:
                 self.status(0, "idle", FAILED, f"robot failure: {exc}")
 

@@ -1,0 +1,142 @@
+"""Planner benchmark: planning time for paper_fig7b, order-search scaling, anytime gap.
+
+Reproduce:  python benchmarks/planner.py            (about a minute on 2 cores)
+            python benchmarks/planner.py --quick    (fewer repetitions)
+Prints: paper_fig7b planning time (cold = empty look-up tables, warm = tables kept across
+replans as the planner node does; the paper reports ~900 ms), brute force vs exact DP at 6, 8
+and 10 groups (same instances, ratio), exact DP at 16 groups, anytime at 60 groups with its gap
+to the best known plan (best of longer seeded runs) and to its upper bound, and eq. (1) solve
+times for 24 viewpoints.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from services.planner.core import (  # noqa: E402
+    AnalyticRecognitionModel,
+    OrderProblem,
+    VerificationTables,
+    anytime,
+    brute_force,
+    combine_belief,
+    exact_dp,
+    loss_l2,
+    loss_l3,
+    make_eq1_problem,
+    plan_observations,
+    solve_bnb,
+    uniform_belief,
+)
+from services.planner.core.lookup import free_space_pattern  # noqa: E402
+from services.planner.offline import setup_from_scenario  # noqa: E402
+
+
+def _timed(fn, reps: int) -> tuple[float, object]:
+    out, times = None, []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), out
+
+
+def random_problem(n: int, seed: int, t_limit_s: float) -> OrderProblem:
+    rng = np.random.default_rng(seed)
+    side = 4.0 * np.sqrt(n)
+    pts = rng.uniform(0, side, (n, 2))
+    s = rng.uniform(0, side, 2)
+
+    def d(a, b):
+        return np.linalg.norm(a[:, None] - b[None], axis=-1) / 0.25
+
+    return OrderProblem(rng.uniform(10, 100, n), rng.uniform(5, 30, n), d(s[None], pts)[0],
+                        d(pts, s[None])[:, 0], d(pts, pts), 0.0, 0.0,
+                        loss_l2(t_limit_s, 0.01))
+
+
+def bench_fig7b(reps: int) -> None:
+    setup = setup_from_scenario("paper_fig7b")
+    for name, loss in (("L2", loss_l2(setup.t_limit_s, setup.k_limit)),
+                       ("L3", loss_l3(setup.t_limit_s))):
+        cold, plan = _timed(lambda loss=loss: plan_observations(
+            setup.state, setup.params, loss, setup.travel_time_fn, setup.p_recog_by_bin,
+            VerificationTables()), reps)
+        tables = VerificationTables()
+        plan_observations(setup.state, setup.params, loss, setup.travel_time_fn,
+                          setup.p_recog_by_bin, tables)
+        warm, _ = _timed(lambda loss=loss, tables=tables: plan_observations(
+            setup.state, setup.params, loss, setup.travel_time_fn, setup.p_recog_by_bin,
+            tables), reps)
+        print(f"paper_fig7b {name}: cold {cold * 1e3:7.1f} ms, warm {warm * 1e3:6.1f} ms "
+              f"(paper ~900 ms; floor 50 ms, goal 5 ms); plan {plan.group_ids}")
+
+
+def bench_search(reps: int) -> None:
+    for n in (6, 8, 10):
+        bf_t, dp_t, ok = [], [], True
+        for seed in range(2 if n == 10 else reps):
+            prob = random_problem(n, seed, 60.0 * n / 2)
+            t0 = time.perf_counter()
+            a = brute_force(prob)
+            t1 = time.perf_counter()
+            b = exact_dp(prob)
+            t2 = time.perf_counter()
+            bf_t.append(t1 - t0)
+            dp_t.append(t2 - t1)
+            ok &= abs(a.utility - b.utility) <= 1e-6 * max(1.0, abs(a.utility))
+        bf, dp = statistics.median(bf_t), statistics.median(dp_t)
+        print(f"{n:2d} groups: brute force {bf * 1e3:9.1f} ms, exact DP {dp * 1e3:6.2f} ms, "
+              f"ratio {bf / dp:8.0f}x, same optimum: {ok}")
+    dp16, r16 = _timed(lambda: exact_dp(random_problem(16, 1, 480.0)), max(1, reps // 2))
+    print(f"16 groups: exact DP {dp16 * 1e3:.0f} ms (target <= 1000 ms), U={r16.utility:.2f}")
+
+
+def bench_anytime(iters: int, seeds: int) -> None:
+    prob = random_problem(60, 7, 1200.0)
+    t, res = _timed(lambda: anytime(prob, np.random.default_rng(0), iters), 1)
+    best = res.utility
+    for s in range(1, seeds + 1):
+        best = max(best, anytime(prob, np.random.default_rng(s), 4 * iters).utility)
+    print(f"60 groups: anytime {iters} iterations {t:.2f} s, U={res.utility:.2f}, "
+          f"best known {best:.2f} (gap {best - res.utility:.2f} = "
+          f"{100 * (best - res.utility) / max(abs(best), 1e-9):.2f}%), "
+          f"upper bound {res.upper_bound:.2f} (certified gap {res.upper_bound - res.utility:.2f})")
+
+
+def bench_eq1(reps: int) -> None:
+    model = AnalyticRecognitionModel()
+    off, c_vv = free_space_pattern(3.0, 0.25)
+    by_bin = model(off, np.zeros(2))
+    for name, b in (("uniform belief", uniform_belief()), ("face-on bin", np.eye(8)[0]),
+                    ("oblique bin", np.eye(8)[1])):
+        p = combine_belief(by_bin, b)
+        prob = make_eq1_problem(p, c_vv, c_vv[16], c_vv[:, 16], 0.0, 3.0)
+        t, sol = _timed(lambda prob=prob: solve_bnb(prob), reps)
+        print(f"eq. (1), 24 viewpoints, {name:<14}: {t * 1e3:6.2f} ms, "
+              f"t*={sol.expected_time_s:.4f} s, certified gap {sol.gap_s:.1e} s")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args()
+    reps = 3 if args.quick else 7
+    print("command: python benchmarks/planner.py" + (" --quick" if args.quick else ""))
+    bench_fig7b(reps)
+    bench_eq1(reps)
+    bench_search(reps)
+    bench_anytime(20 if args.quick else 50, 2 if args.quick else 4)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,83 @@
+"""Plain inputs of the planner core: the known state and the parameters."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .viewpoints import DEFAULT_RING_FRACTIONS
+
+
+@dataclass(frozen=True)
+class ClassPrior:
+    """Prior knowledge per object class (Table I): value and expected number per room."""
+
+    value: float
+    expected_number: float
+    max_range_m: float = 3.0
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """An object candidate found so far; belief is the 8-bin orientation belief (or None)."""
+
+    id: str
+    object_class: str
+    position_m: tuple[float, float]
+    belief: tuple[float, ...] | None = None
+
+
+@dataclass(frozen=True)
+class Region:
+    """An unknown region: its area and entry points on the known/unknown boundary."""
+
+    id: str
+    area_m2: float
+    entry_points_m: tuple[tuple[float, float], ...]
+    polygon_m: tuple[tuple[float, float], ...] = ()
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    """Parameters of Sec. IV the paper leaves as constants (set per scenario).
+
+    t_mov_between_objects_s: eq. (3)'s t̄_mov; None = estimate it from the region's shape
+    (mean distance between two points of the region / v_robot).
+    """
+
+    v_robot_m_s: float = 0.25
+    t_verify_s: float = 3.0
+    t_map_s: float = 10.0
+    k_area: float = 0.0
+    ring_fractions: tuple[float, ...] = DEFAULT_RING_FRACTIONS
+    t_mov_between_objects_s: float | None = None
+    eps_s: float = 1e-6
+    max_nodes: int = 20_000
+    max_parallel_members: int = 3
+    max_sequential_orders_members: int = 6
+
+
+@dataclass(frozen=True)
+class PlannerState:
+    """What the planner knows now: robot pose, home, elapsed time, candidates, regions.
+
+    total_unknown_area_m2: A_U; None = the sum of the regions' areas.
+    """
+
+    robot_xy_m: tuple[float, float]
+    goal_xy_m: tuple[float, float]
+    elapsed_s: float = 0.0
+    candidates: tuple[Candidate, ...] = ()
+    regions: tuple[Region, ...] = ()
+    total_unknown_area_m2: float | None = None
+    classes: dict[str, ClassPrior] = field(default_factory=dict)
+
+
+def finite_xy(xy) -> bool:
+    """True if xy is a finite 2-vector."""
+    try:
+        a = np.asarray(xy, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        return False
+    return a.shape[0] == 2 and bool(np.all(np.isfinite(a)))
