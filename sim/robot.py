@@ -232,9 +232,10 @@ class SimRobot:
         starts, ends = [], []
         r = self.check_radius_m
         for off in (-0.9 * r, 0.0, 0.9 * r):
+            ahead = 0.95 * math.sqrt(r * r - off * off)  # to the disc's edge at b, not beyond
             for z in (0.05, 0.3, 0.75, 1.2):
                 s = np.asarray(a) + nrm * off
-                e = np.asarray(b) + nrm * off + u * 0.9 * r
+                e = np.asarray(b) + nrm * off + u * ahead
                 starts.append([s[0], s[1], z])
                 ends.append([e[0], e[1], z])
         hits = p.rayTestBatch(starts, ends, collisionFilterMask=SENSOR_RAY_MASK,

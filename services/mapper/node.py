@@ -8,9 +8,9 @@ Outputs: ``/map`` (nav_msgs/OccupancyGrid; header stamp = last integrated scan,
 
 Prior knowledge: the room outline and the robot radius from the scenario. Each scan's pose is
 the laser's pose on /tf at the scan's stamp (interpolated); a scan whose stamp /tf does not
-cover yet waits until /tf passes it and is dropped, with one log line, if /tf moves more than
-``POSE_WAIT_NS`` past it without covering it. Everything is a function of the input messages,
-so a replay reproduces the outputs bit for bit.
+reach yet waits for it, and is dropped with one log line when /tf has passed its stamp
+without a pose for it (or the scan is far ahead of /tf: a bad stamp). Everything is a
+function of the input messages, so a replay reproduces the outputs bit for bit.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ log = logging.getLogger("mapper")
 
 MAP, ODOM, BASE, LASER = schema.FRAME_MAP, schema.FRAME_ODOM, schema.FRAME_BASE, schema.FRAME_LASER
 
-POSE_WAIT_NS = 1_000_000_000  # how far /tf may run past a scan before the scan is dropped
+POSE_WAIT_NS = 1_000_000_000  # a scan this far ahead of /tf (x10) has a bad stamp
 PUBLISH_EVERY_SCANS = 10  # live /map while moving, besides at every action's end
 TERMINAL_STATES = (2, 3)  # RobotStatus DONE, FAILED
 
@@ -52,6 +52,8 @@ class MapperHandler:
     requires: tuple = ()
     tf: TfBuffer = field(default_factory=TfBuffer)
     pending: list[Any] = field(default_factory=list)
+    acks: list[tuple[int, int]] = field(default_factory=list)  # (upto, last scan) per action
+    seen_scan_ns: int = 0
     last_scan_ns: int = 0
     scans_since_publish: int = 0
     dropped_no_pose: int = 0
@@ -65,19 +67,36 @@ class MapperHandler:
     def handle(self, received: Received) -> Sequence[Output]:
         """Integrate scans, track poses, publish at action ends."""
         topic, msg = received.topic, received.msg
+        outputs: list[Output] = []
         if topic is schema.TF:
             self.tf.add_message(msg)
-            return self._integrate_pending()
-        if topic is schema.SCAN:
+            outputs += self._integrate_pending()
+        elif topic is schema.SCAN:
+            self.seen_scan_ns = max(self.seen_scan_ns, stamps.to_ns(msg.header.stamp))
             self.pending.append(msg)
-            return self._integrate_pending()
-        if topic is schema.ROBOT_STATUS and msg.state in TERMINAL_STATES:
-            upto = stamps.to_ns(msg.last_sensor_stamp)
-            outputs = list(self._integrate_pending(final_ns=upto))
-            return outputs + self._publish(max(upto, self.last_scan_ns))
-        return ()
+            outputs += self._integrate_pending()
+        elif topic is schema.ROBOT_STATUS and msg.state in TERMINAL_STATES:
+            self.acks.append((stamps.to_ns(msg.last_sensor_stamp),
+                              stamps.to_ns(msg.last_scan_stamp)))
+        return outputs + self._acknowledge()
 
-    def _integrate_pending(self, final_ns: int | None = None) -> list[Output]:
+    def _acknowledge(self) -> list[Output]:
+        """Publish for each ended action once its last scan has been integrated (or dropped).
+
+        Topics may arrive out of order with each other (a status before the action's last
+        scan or pose), so the acknowledgement waits for that scan, not for the status.
+        """
+        outputs: list[Output] = []
+        while self.acks:
+            upto_ns, scan_ns = self.acks[0]
+            waiting = any(stamps.to_ns(s.header.stamp) <= scan_ns for s in self.pending)
+            if self.seen_scan_ns < scan_ns or waiting:
+                break
+            self.acks.pop(0)
+            outputs += self._publish(max(upto_ns, self.last_scan_ns))
+        return outputs
+
+    def _integrate_pending(self) -> list[Output]:
         outputs: list[Output] = []
         keep: list[Any] = []
         newest_tf = self.tf.latest_stamp_ns(ODOM, BASE) or 0
@@ -86,17 +105,12 @@ class MapperHandler:
             try:
                 pose = self.tf.lookup(MAP, scan.header.frame_id or LASER, stamp_ns)
             except TfLookupError as exc:
-                too_old = newest_tf - stamp_ns > POSE_WAIT_NS
-                if too_old or (final_ns is not None and stamp_ns <= final_ns):
+                if newest_tf >= stamp_ns or stamp_ns - newest_tf > 10 * POSE_WAIT_NS:
                     self.dropped_no_pose += 1
-                    log.warning(
-                        "scan at %.3f s dropped: no pose (%s) [%d dropped]",
-                        stamp_ns / 1e9,
-                        exc,
-                        self.dropped_no_pose,
-                    )
+                    log.warning("scan at %.3f s dropped: no pose (%s) [%d dropped]",
+                                stamp_ns / 1e9, exc, self.dropped_no_pose)
                 else:
-                    keep.append(scan)
+                    keep.append(scan)  # its pose has not arrived yet
                 continue
             self._integrate(scan, pose, stamp_ns)
             if self.scans_since_publish >= PUBLISH_EVERY_SCANS:

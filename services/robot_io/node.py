@@ -31,7 +31,14 @@ from services.bus.lifecycle import setup_logging, stop_on_signals
 from services.bus.node_runner import Output
 from services.bus.zenoh_bus import Bus, BusConfig, Inbox, Received
 from services.robot_io import messages
-from services.robot_io.backend import Backend, BackendError, Command, PoseEvent, SensorEvent
+from services.robot_io.backend import (
+    Backend,
+    BackendError,
+    Command,
+    PoseEvent,
+    ScanEvent,
+    SensorEvent,
+)
 
 log = logging.getLogger("robot_io")
 
@@ -103,6 +110,8 @@ class RobotIo:
         self.estopped = False
         self.last_contact = time.monotonic()
         self.last_sensor_ns = 0
+        self.last_scan_ns = 0
+        self.last_image_ns = 0
         self.last_pose: PoseEvent | None = None
         self.pending: list[Received] = []
 
@@ -119,6 +128,10 @@ class RobotIo:
                 self.last_pose = ev
             else:
                 self.last_sensor_ns = max(self.last_sensor_ns, ev.stamp_ns)
+                if isinstance(ev, ScanEvent):
+                    self.last_scan_ns = ev.stamp_ns
+                else:
+                    self.last_image_ns = ev.stamp_ns
             self.publish(messages.event_outputs(ev, self.backend.laser, self.backend.camera))
 
     def status(

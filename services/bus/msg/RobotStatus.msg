@@ -11,6 +11,10 @@ string reason
 # stamp of the last sensor message the action produced: consumers wait until they have
 # processed up to it (consistent state, see ARCHITECTURE.md "Time and determinism")
 builtin_interfaces/Time last_sensor_stamp
+# the action's last scan and last image (zero if it produced none): topics may arrive out of
+# order with each other, so consumers acknowledge only once they have processed these
+builtin_interfaces/Time last_scan_stamp
+builtin_interfaces/Time last_image_stamp
 float64 duration_s
 float64 pose_x_m
 float64 pose_y_m
