@@ -30,7 +30,11 @@ the scans.
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import math
+import os
+import sys
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
@@ -49,6 +53,39 @@ ROBOT_HEIGHT_M = 1.5
 _KNEES = (10, 13)  # right_knee, left_knee (revolute)
 _ELBOWS = (4, 7)
 _STRIDE_M = 0.6
+
+
+def _flush_c_stdio() -> None:
+    """fflush(NULL): push C-level buffered output (PyBullet's printf) to its fd now."""
+    try:
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError):  # no libc symbol table (unusual platform): best effort
+        pass
+
+
+@contextlib.contextmanager
+def _c_stdout_silenced() -> Iterator[None]:
+    """Send file descriptor 1 to /dev/null for the block, restoring it in ``finally``.
+
+    PyBullet's URDF loader prints ``b3Warning ... urdfdom: no axis element for Joint`` lines
+    for the humanoid from C, which ``contextlib.redirect_stdout`` cannot catch. Both Python's
+    and C's buffers are flushed before each switch, so no earlier output is swallowed and no
+    warning leaks out after the descriptor is restored (stdout to a pipe is fully buffered).
+    """
+    sys.stdout.flush()
+    _flush_c_stdio()
+    saved_fd = os.dup(1)
+    try:
+        devnull_fd = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(devnull_fd, 1)
+        finally:
+            os.close(devnull_fd)
+        yield
+    finally:
+        _flush_c_stdio()
+        os.dup2(saved_fd, 1)
+        os.close(saved_fd)
 
 
 class PathRefused(ValueError):
@@ -132,13 +169,14 @@ class SimRobot:
         self.pan_rad = 0.0
         self._distance_m = 0.0
         self._scale = ROBOT_HEIGHT_M / HUMANOID_HEIGHT_UNITS
-        self.body_id = p.loadURDF(
-            str(pybullet_data.getDataPath() + "/" + HUMANOID_URDF),
-            basePosition=[0, 0, 0],
-            useFixedBase=True,
-            globalScaling=self._scale,
-            physicsClientId=self.client,
-        )
+        with _c_stdout_silenced():  # the humanoid's URDF makes the loader print 8 warnings
+            self.body_id = p.loadURDF(
+                str(pybullet_data.getDataPath() + "/" + HUMANOID_URDF),
+                basePosition=[0, 0, 0],
+                useFixedBase=True,
+                globalScaling=self._scale,
+                physicsClientId=self.client,
+            )
         for link in range(-1, p.getNumJoints(self.body_id, physicsClientId=self.client)):
             p.setCollisionFilterGroupMask(self.body_id, link, ROBOT_COLLISION_GROUP, 0,
                                           physicsClientId=self.client)

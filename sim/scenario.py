@@ -67,7 +67,8 @@ class Wall:
 
 @dataclass(frozen=True)
 class Furniture:
-    """A static box standing on the floor (table, shelf, cabinet)."""
+    """Static furniture on the floor: ``kind`` "table" is built as a top on four legs (see
+    :func:`sim.world.table_parts`), any other kind (shelf, cabinet) as a solid box."""
 
     kind: str
     center_m: Vec2

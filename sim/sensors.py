@@ -159,6 +159,27 @@ class Frame:
     camera_pose: CameraPose
 
 
+STEREO_BASELINE_M = 0.12
+DISPARITY_STEP_PX = 1.0 / 8.0  # sub-pixel resolution of the block matcher
+
+
+def stereo_depth(depth_m: np.ndarray, fx_px: float, noise_k: float, rng: np.random.Generator,
+                 near_m: float) -> np.ndarray:
+    """Depth as a stereo camera measures it: from a noisy disparity, quantised to 1/8 px.
+
+    Disparity d = f b / z gets Gaussian noise of sigma k f b px, so the depth error grows
+    with the square of range (sigma_z ~ k z^2, the paper's stereo head) and takes the
+    discrete values real block matchers give (which also keeps recordings compressible).
+    Float32 throughout; the background (non-finite) is set by the caller.
+    """
+    fb = np.float32(fx_px * STEREO_BASELINE_M)
+    disparity = fb / np.maximum(depth_m, np.float32(near_m))
+    disparity += rng.standard_normal(depth_m.shape, dtype=np.float32) * np.float32(noise_k * fb)
+    step = np.float32(DISPARITY_STEP_PX)
+    disparity = np.maximum(np.round(disparity / step), np.float32(1.0)) * step
+    return np.maximum(fb / disparity, np.float32(near_m))
+
+
 class HeadCamera:
     """The head camera rendered with TinyRenderer in a World's client."""
 
@@ -220,9 +241,7 @@ class HeadCamera:
             background = background[ss // 2 :: ss, ss // 2 :: ss]
             seg = seg[ss // 2 :: ss, ss // 2 :: ss]
         if rng is not None and self.spec.depth_noise_k > 0.0:
-            sigma = np.float32(self.spec.depth_noise_k) * depth * depth
-            depth = depth + rng.standard_normal(depth.shape, dtype=np.float32) * sigma
-            np.maximum(depth, np.float32(near), out=depth)
+            depth = stereo_depth(depth, self.info.fx, self.spec.depth_noise_k, rng, near)
         depth[background] = np.inf
         seg = np.where(seg < 0, -1, seg & ((1 << 24) - 1))
         return Frame(np.ascontiguousarray(rgb), np.ascontiguousarray(depth), seg, cam)

@@ -6,6 +6,15 @@ target objects and distractors as textured boxes with a different texture on eve
 (a 24-vertex ``GEOM_MESH`` with UVs into a 3x2 atlas from :mod:`sim.textures`, a ``GEOM_BOX``
 collision shape, ``loadTexture`` + ``changeVisualShape(rgbaColor=white)``).
 
+Furniture of kind ``"table"`` is a top slab on four legs (:func:`table_parts`, one body with a
+compound collision and visual shape), so the LRF plane at 0.3 m passes between the legs; every
+other kind is a solid box. The obstacle list mirrors the solids: a table contributes its top
+(the full footprint, ``z`` from ``height - TABLE_TOP_THICKNESS_M`` to ``height``, named
+``furniture[k]``) and its legs (``furniture[k].leg<i>``, ``z`` from 0 to the underside of the
+top). :meth:`World.obstacles_at` and the ground truth at the LRF height therefore show the
+legs only, while the robot's path checks (every obstacle below the robot's height) still keep
+its body out of the table's whole footprint.
+
 Collision groups: every world body is in the default groups (1 dynamic / 2 static); the robot
 puts itself in :data:`ROBOT_COLLISION_GROUP` and sensors cast rays with
 :data:`SENSOR_RAY_MASK`, so the robot's own body is never hit.
@@ -16,6 +25,7 @@ Ground truth: :meth:`World.ground_truth_occupancy` (grid conventions in
 
 from __future__ import annotations
 
+import logging
 import shutil
 import tempfile
 from dataclasses import dataclass
@@ -29,6 +39,8 @@ from sim import geometry as geo
 from sim.scenario import Scenario
 from sim.textures import face_textures, texture_atlas
 
+_LOG = logging.getLogger(__name__)
+
 ROBOT_COLLISION_GROUP = 0x8
 """Collision group of the robot's links (sensors' rays do not see it)."""
 
@@ -41,6 +53,12 @@ FLOOR_RGBA = (0.55, 0.55, 0.56, 1.0)
 FURNITURE_RGBA = (0.62, 0.60, 0.58, 1.0)
 """Neutral, low-saturation colours: nothing but the objects passes the S>=60 colour mask."""
 
+TABLE_TOP_THICKNESS_M = 0.04
+TABLE_LEG_SIDE_M = 0.05
+TABLE_LEG_INSET_M = 0.03
+"""Table model: a top slab this thick at the top of ``size_m[2]``, on four square legs of this
+side whose outer faces are inset this much from the table's edges."""
+
 OCC_FREE, OCC_OCCUPIED, OCC_OUTSIDE = 0, 100, -1
 """Cell values of the ground-truth grid (ROS OccupancyGrid-like)."""
 
@@ -51,10 +69,11 @@ class OccupancyGrid:
 
     ``data[i, j]`` is the cell whose centre is ``origin_m + ((j + 0.5) * res, (i + 0.5) * res)``
     (row i along +y, column j along +x, ROS OccupancyGrid order): ``OCC_FREE`` (0) inside the
-    room and free, ``OCC_OCCUPIED`` (100) where a wall, piece of furniture or box cuts the
-    plane at ``height_m``, ``OCC_OUTSIDE`` (-1) outside the room outline (also the door gap
-    and outline walls). The grid covers the outline's bounding box grown by one wall
-    thickness; ``origin_m`` is its lower-left corner.
+    room and free, ``OCC_OCCUPIED`` (100) where a wall, piece of furniture (for a table: a leg
+    or the top) or box cutting the plane at ``height_m`` overlaps the cell, ``OCC_OUTSIDE``
+    (-1) where the cell centre is outside the room outline (also the door gap and outline
+    walls). The grid covers the outline's bounding box grown by one wall thickness;
+    ``origin_m`` is its lower-left corner.
     """
 
     data: np.ndarray
@@ -92,7 +111,11 @@ class ObjectPose:
 
 @dataclass(frozen=True)
 class Obstacle:
-    """A box obstacle's footprint and vertical extent (for ground truth and path checks)."""
+    """A box obstacle's footprint and vertical extent (for ground truth and path checks).
+
+    A table gives five: its top ``furniture[k]`` (the whole footprint, high up) and its legs
+    ``furniture[k].leg0..3`` (from the floor to the top's underside).
+    """
 
     name: str
     corners_m: np.ndarray  # (4, 2) CCW footprint
@@ -144,6 +167,66 @@ def box_mesh(size_m: tuple[float, float, float], atlas_px: tuple[int, int], face
     }
 
 
+@dataclass(frozen=True)
+class BoxPart:
+    """One box of a compound body, in the body's frame (x, y at the footprint centre, z = 0
+    on the floor): its centre, full size and a name suffix ("" for the main part)."""
+
+    center_m: tuple[float, float, float]
+    size_m: tuple[float, float, float]
+    suffix: str
+
+
+def table_parts(size_m: tuple[float, float, float]) -> list[BoxPart] | None:
+    """The top slab and four legs of a table of outer size ``size_m``, or None if it is too
+    small for legs (a side not wider than two insets + two legs, or not taller than the top).
+
+    The top spans the whole footprint from ``size_m[2] - TABLE_TOP_THICKNESS_M`` to
+    ``size_m[2]``; the legs stand from the floor to the top's underside.
+    """
+    sx, sy, h = (float(v) for v in size_m)
+    margin_m = 2.0 * (TABLE_LEG_INSET_M + TABLE_LEG_SIDE_M)
+    if not all(np.isfinite((sx, sy, h))) or min(sx, sy) <= margin_m or h <= TABLE_TOP_THICKNESS_M:
+        return None
+    top_z0 = h - TABLE_TOP_THICKNESS_M
+    parts = [BoxPart((0.0, 0.0, top_z0 + TABLE_TOP_THICKNESS_M / 2.0),
+                     (sx, sy, TABLE_TOP_THICKNESS_M), "")]
+    off_x = sx / 2.0 - TABLE_LEG_INSET_M - TABLE_LEG_SIDE_M / 2.0
+    off_y = sy / 2.0 - TABLE_LEG_INSET_M - TABLE_LEG_SIDE_M / 2.0
+    corners = ((-1, -1), (1, -1), (1, 1), (-1, 1))  # CCW from the (-x, -y) corner
+    for i, (ux, uy) in enumerate(corners):
+        parts.append(BoxPart((ux * off_x, uy * off_y, top_z0 / 2.0),
+                             (TABLE_LEG_SIDE_M, TABLE_LEG_SIDE_M, top_z0), f".leg{i}"))
+    return parts
+
+
+_OVERLAP_EPS_M = 1e-6
+"""Overlaps thinner than this do not count: a wall face on a cell edge leaves the cell free."""
+
+
+def cells_overlapping_convex(centres_m: np.ndarray, half_cell_m: float,
+                             corners_m: np.ndarray) -> np.ndarray:
+    """Which axis-aligned square cells (centres (N, 2), half side) overlap a convex polygon.
+
+    Separating-axis test on the x, y axes and the polygon's edge normals; a cell counts when
+    the overlap is more than ``_OVERLAP_EPS_M`` deep on every axis. Unlike sampling cell
+    centres, this never loses an obstacle thinner than a cell (a 5 cm table leg at 10 cm).
+    """
+    poly = np.asarray(corners_m, dtype=float)
+    pts = np.asarray(centres_m, dtype=float)
+    edges = np.roll(poly, -1, axis=0) - poly
+    normals = np.stack([-edges[:, 1], edges[:, 0]], axis=1)
+    lengths = np.linalg.norm(normals, axis=1)
+    axes = np.vstack([np.eye(2), normals[lengths > 1e-12] / lengths[lengths > 1e-12, None]])
+    hit = np.ones(len(pts), dtype=bool)
+    for n in axes:
+        proj = poly @ n
+        c = pts @ n
+        rad = half_cell_m * (abs(n[0]) + abs(n[1]))
+        hit &= (c + rad > proj.min() + _OVERLAP_EPS_M) & (c - rad < proj.max() - _OVERLAP_EPS_M)
+    return hit
+
+
 def _quat_yaw(yaw_rad: float) -> tuple[float, float, float, float]:
     return (0.0, 0.0, float(np.sin(yaw_rad / 2.0)), float(np.cos(yaw_rad / 2.0)))
 
@@ -162,6 +245,7 @@ class World:
         self.obstacles: list[Obstacle] = []
         self.objects: list[ObjectPose] = []
         self.static_body_ids: list[int] = []
+        self.solid_tables: list[str] = []  # tables too small for legs, built as solid boxes
         try:
             self._build()
         except Exception:
@@ -216,6 +300,56 @@ class World:
                      z_min_m + size_m[2])
         )
         return body
+
+    def _compound_body(
+        self,
+        center_xy: tuple[float, float],
+        parts: list[BoxPart],
+        yaw_rad: float,
+        rgba: tuple[float, float, float, float],
+        name: str,
+    ) -> int:
+        """One static body made of box parts (collision and visual), and one obstacle each."""
+        cid = self.client
+        halves = [[s / 2.0 for s in pt.size_m] for pt in parts]
+        frames = [list(pt.center_m) for pt in parts]
+        col = p.createCollisionShapeArray(shapeTypes=[p.GEOM_BOX] * len(parts),
+                                          halfExtents=halves, collisionFramePositions=frames,
+                                          physicsClientId=cid)
+        vis = p.createVisualShapeArray(shapeTypes=[p.GEOM_BOX] * len(parts), halfExtents=halves,
+                                       visualFramePositions=frames,
+                                       rgbaColors=[list(rgba)] * len(parts), physicsClientId=cid)
+        body = p.createMultiBody(
+            baseMass=0.0,
+            baseCollisionShapeIndex=col,
+            baseVisualShapeIndex=vis,
+            basePosition=[center_xy[0], center_xy[1], 0.0],
+            baseOrientation=_quat_yaw(yaw_rad),
+            physicsClientId=cid,
+        )
+        self.static_body_ids.append(body)
+        c, s_ = np.cos(yaw_rad), np.sin(yaw_rad)
+        for pt in parts:
+            x, y, z = pt.center_m
+            xy = (center_xy[0] + c * x - s_ * y, center_xy[1] + s_ * x + c * y)
+            half_z = pt.size_m[2] / 2.0
+            self.obstacles.append(Obstacle(name + pt.suffix,
+                                           geo.rect_corners(xy, pt.size_m[:2], yaw_rad),
+                                           z - half_z, z + half_z))
+        return body
+
+    def _furniture_body(self, k: int) -> int:
+        """A table as a top on four legs (see :func:`table_parts`), anything else a box."""
+        f = self.scenario.furniture[k]
+        name = f"furniture[{k}]"
+        if f.kind == "table":
+            parts = table_parts(f.size_m)
+            if parts is not None:
+                return self._compound_body(f.center_m, parts, f.yaw_rad, FURNITURE_RGBA, name)
+            self.solid_tables.append(name)
+            _LOG.warning("%s: table %s too small for legs, built as a solid box (%d so far)",
+                         name, f.size_m, len(self.solid_tables))
+        return self._box_body(f.center_m, 0.0, f.size_m, f.yaw_rad, FURNITURE_RGBA, name)
 
     def _wall_body(self, a: tuple[float, float], b: tuple[float, float], thickness_m: float,
                    height_m: float, rgba: tuple[float, float, float, float], name: str) -> int:
@@ -278,9 +412,8 @@ class World:
             self._wall_body(w.from_m, w.to_m, w.thickness_m, w.height_m,
                             WALL_RGBA if is_outline else PARTITION_RGBA,
                             f"outline{k}" if is_outline else f"walls[{k - n_outline}]")
-        for k, f in enumerate(s.furniture):
-            self._box_body(f.center_m, 0.0, f.size_m, f.yaw_rad, FURNITURE_RGBA,
-                           f"furniture[{k}]")
+        for k in range(len(s.furniture)):
+            self._furniture_body(k)
         for o in s.objects:
             size = s.object_size_m(o.class_name)
             body = self._textured_box(o.position_m, o.z_m, size, o.yaw_rad, o.class_name, None,
@@ -308,13 +441,23 @@ class World:
         return [o for o in self.objects if o.is_target or not targets_only]
 
     def obstacles_at(self, height_m: float) -> list[Obstacle]:
-        """Obstacles whose vertical extent contains ``height_m``."""
+        """Obstacles whose vertical extent contains ``height_m`` (at the LRF height: a table's
+        legs, not its top)."""
         return [o for o in self.obstacles if o.z_min_m <= height_m <= o.z_max_m]
 
     def ground_truth_occupancy(
         self, resolution_m: float = 0.05, height_m: float | None = None
     ) -> OccupancyGrid:
-        """Free/occupied grid of the room at the LRF height (default: the scenario's LRF)."""
+        """Free/occupied grid of the room at one height (default: the scenario's LRF).
+
+        A cell inside the room is occupied when the cross-section at ``height_m`` of any
+        obstacle overlaps it (:func:`cells_overlapping_convex`: a 5 cm table leg off the cell
+        grid marks the 2 x 2 cells it touches, as an LRF map does). At the LRF height that is
+        walls, partitions, solid furniture and table legs; the floor under a table top is free
+        (the LRF sees it) although the robot cannot walk there (path checks use
+        :attr:`obstacles`, which keep the table top's whole footprint). Cells whose centre is
+        outside the room outline are ``OCC_OUTSIDE``.
+        """
         if not np.isfinite(resolution_m) or resolution_m <= 0:
             raise ValueError(f"resolution_m must be finite and > 0, got {resolution_m}")
         h = self.scenario.sensors.lrf.height_m if height_m is None else float(height_m)
@@ -333,7 +476,7 @@ class World:
         inside = geo.points_in_polygon(pts, self.room_polygon_m)
         occ = np.zeros(len(pts), dtype=bool)
         for o in self.obstacles_at(h):
-            occ |= geo.points_in_polygon(pts, [tuple(c) for c in o.corners_m])
+            occ |= cells_overlapping_convex(pts, resolution_m / 2.0, o.corners_m)
         data = np.where(inside, np.where(occ, OCC_OCCUPIED, OCC_FREE), OCC_OUTSIDE)
         return OccupancyGrid(data.reshape(rows, cols).astype(np.int8), grid.origin_m,
                              grid.resolution_m, h)

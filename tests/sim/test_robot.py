@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pybullet as p
 import pytest
 
-from sim.robot import PathRefused, SimClock, SimRobot
+from sim.robot import PathRefused, SimClock, SimRobot, _c_stdout_silenced
 from sim.scenario import load_scenario
 from sim.world import World
 
@@ -142,3 +143,24 @@ def test_odometry_drift():
     assert np.array_equal(d1, d2)
     err = np.hypot(d1[-1][0] - true1[0], d1[-1][1] - true1[1])
     assert 1e-4 < err < 0.5
+
+
+def test_construction_writes_nothing_to_stdout(fig10, capfd):
+    """The URDF loader's b3Warning lines (printed from C) are silenced; fd 1 works after."""
+    with World(fig10, texture_px=32) as w:
+        capfd.readouterr()
+        SimRobot(w, np.random.default_rng(0))
+        out, _ = capfd.readouterr()
+        assert out == ""
+        os.write(1, b"still here\n")  # the C-level stdout is restored
+        print("and here")
+        assert capfd.readouterr().out == "still here\nand here\n"
+
+
+def test_stdout_restored_when_the_silenced_block_raises(capfd):
+    capfd.readouterr()
+    with pytest.raises(RuntimeError), _c_stdout_silenced():
+        os.write(1, b"swallowed\n")
+        raise RuntimeError("boom")
+    os.write(1, b"visible\n")
+    assert capfd.readouterr().out == "visible\n"

@@ -30,12 +30,14 @@ def test_lrf_matches_room_geometry(fig10_world, pose, ray_cast):
     noisy = robot.scan(pose)
     assert np.mean(np.isinf(true) == np.isinf(expected)) > 0.995
     fin = np.isfinite(expected) & np.isfinite(true)
-    # beams grazing a corner exactly may hit either edge: allow a handful
-    assert np.mean(np.abs(true[fin] - expected[fin]) < 2e-3) > 0.995
+    # beams grazing a corner exactly (a wall end, a 5 cm table leg) may hit either edge or
+    # miss: allow a handful, and measure the noise on the beams that agree
+    agree = np.abs(true[fin] - expected[fin]) < 2e-3
+    assert np.mean(agree) > 0.995
     sigma = world.scenario.sensors.lrf.noise_sigma_m
     err = noisy[fin] - expected[fin]
     assert np.mean(np.abs(err) < 4 * sigma + 2e-3) > 0.995
-    assert np.std(err) == pytest.approx(sigma, rel=0.15)
+    assert np.std(err[agree]) == pytest.approx(sigma, rel=0.15)
     assert noisy.dtype == np.float32
 
 

@@ -24,15 +24,21 @@ def test_ground_truth_occupancy(fig10_world):
 
     assert at(0.5, 2.75) == OCC_FREE  # start
     assert at(4.1, 4.0) == OCC_OCCUPIED  # partition W1
-    assert at(3.9, 0.7) == OCC_OCCUPIED  # table under A
+    assert at(3.9, 0.7) == OCC_FREE  # under A's table, between its legs (the LRF sees there)
+    assert at(3.655, 0.455) == OCC_OCCUPIED  # ...its (-x, -y) leg, x 3.63..3.68, y 0.43..0.48
+    assert at(3.9, 0.455) == OCC_FREE  # between it and the (+x, -y) leg
     assert at(5.0, 4.0) == OCC_FREE  # inside the closet
     assert at(-0.04, 1.0) == OCC_OUTSIDE and at(7.04, 5.0) == OCC_OUTSIDE
     known = np.count_nonzero(g.data != OCC_OUTSIDE) * res2
     assert known == pytest.approx(7.0 * 5.5, abs=0.05)
     occupied = np.count_nonzero(g.data == OCC_OCCUPIED) * res2
-    tables = 3 * 0.36
-    partitions = 0.1 * (2.4 + 1.9 + 1.2)
-    assert occupied == pytest.approx(tables + partitions, abs=0.15)
+    legs = 12 * 4 * res2  # a 5 cm leg off the 5 cm grid touches 2 x 2 cells
+    partitions = 0.1 * (2.4 + 1.9 + 1.2) - 2 * 0.1 * 0.05  # W2 overlaps W1 and W3
+    assert occupied == pytest.approx(legs + partitions, abs=1e-6)
+    # just under the table tops the whole footprint is occupied
+    g68 = world.ground_truth_occupancy(0.05, height_m=0.68)
+    assert np.count_nonzero(g68.data == OCC_OCCUPIED) * res2 == pytest.approx(
+        3 * 0.36 + partitions, abs=1e-6)
     # at 0.9 m the boxes on the tables cut the plane as well
     g9 = world.ground_truth_occupancy(0.05, height_m=0.9)
     i, j = g9.cell_of((3.9, 0.7))
@@ -99,6 +105,7 @@ def _visible_closet_points(world, viewpoints, height_m=1.4, n_rays=720):
 def test_closet_hidden_from_start_and_object_viewpoints(fig10_world, fig10):
     world, robot = fig10_world
     assert _visible_closet_points(world, [fig10.robot.start_m]) == 0
+    assert _visible_closet_points(world, [fig10.robot.start_m], height_m=0.3) == 0  # the LRF
     # every free position within the 3 m recognisable range of an object (0.25 m grid),
     # outside the closet and its corridor (x > 5.95 is where the robot must go to see in)
     free_views = []
