@@ -43,6 +43,26 @@ services:
     command: ["service", "robot_io", "--connect", "tcp/zenohd:7447",
               "--backend", "ros2", "--scenario", "${EIS_SCENARIO:-paper_fig10}",
               "--clock", "realtime"]
+    # the robot's ROS 2 drivers (services/robot_io/ros2_config.py ENV_DOC lists every
+    # variable): rmw_zenoh on ROS_DOMAIN_ID=1 (our contract stays on domain 0; same names
+    # such as /scan would mix otherwise), or EIS_ROS2_NAMESPACE, or EIS_ROS2_KEY_FORMAT=bridge
+    environment:
+      EIS_CONNECT: tcp/zenohd:7447
+      EIS_ROS2_CONNECT: ${EIS_ROS2_CONNECT:-tcp/zenohd:7447}
+      EIS_ROS2_KEY_FORMAT: ${EIS_ROS2_KEY_FORMAT:-rmw_zenoh}
+      EIS_ROS2_DOMAIN: ${EIS_ROS2_DOMAIN:-1}
+      EIS_ROS2_NAMESPACE: ${EIS_ROS2_NAMESPACE:-}
+      EIS_ROS2_SCAN: ${EIS_ROS2_SCAN:-/scan}
+      EIS_ROS2_ODOM: ${EIS_ROS2_ODOM:-/odom}
+      EIS_ROS2_TF: ${EIS_ROS2_TF:-/tf}
+      EIS_ROS2_IMAGE: ${EIS_ROS2_IMAGE:-/camera/image_raw}
+      EIS_ROS2_CAMERA_INFO: ${EIS_ROS2_CAMERA_INFO:-/camera/camera_info}
+      EIS_ROS2_DEPTH: ${EIS_ROS2_DEPTH:-}
+      EIS_ROS2_CMD_VEL: ${EIS_ROS2_CMD_VEL:-/cmd_vel}
+      EIS_ROS2_CMD_VEL_TYPE: ${EIS_ROS2_CMD_VEL_TYPE:-geometry_msgs/msg/Twist}
+      EIS_ROS2_TYPE_HASH: ${EIS_ROS2_TYPE_HASH:-auto}
+      EIS_ROS2_V_MAX_M_S: ${EIS_ROS2_V_MAX_M_S:-0.3}
+      EIS_ROS2_W_MAX_RAD_S: ${EIS_ROS2_W_MAX_RAD_S:-1.0}
 
   mapper:
     <<: *eis

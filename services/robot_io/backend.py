@@ -101,6 +101,9 @@ class Backend(ABC):
 
     camera: CameraModel
     laser: LaserMount
+    # a simulated robot's clock is paced by robot_io in realtime mode; a real robot's
+    # clock is real time already
+    simulated: bool = False
 
     @abstractmethod
     def now_ns(self) -> int:

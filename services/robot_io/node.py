@@ -308,9 +308,8 @@ def main(argv: list[str]) -> int:
     try:
         config: BusConfig = bus_config(args)
         with Bus(config, "robot_io") as bus:
-            RobotIo(
-                backend, bus, Pacer(args.clock == "realtime", args.rate), args.watchdog_s, stop
-            ).run()
+            pacer = Pacer(args.clock == "realtime" and backend.simulated, args.rate)
+            RobotIo(backend, bus, pacer, args.watchdog_s, stop).run()
     finally:
         backend.close()
     return 0

@@ -63,6 +63,8 @@ def _inverse_compose(true_pose: Pose2D, odom_pose: Pose2D) -> Pose2D:
 class PyBulletBackend(Backend):
     """robot_io over a :class:`sim.robot.SimRobot` (see the module docstring)."""
 
+    simulated = True
+
     def __init__(
         self, scenario: Scenario, seed: int, *, texture_px: int = 256, capture_s: float = CAPTURE_S
     ) -> None:

@@ -37,18 +37,29 @@ odometry silent for ``EIS_ROS2_SENSOR_TIMEOUT_S`` or the scan (image, when one i
 status); a move not done within three times its expected duration plus 10 s. While idle, each
 new failure is reported once (command id 0, action ``idle``).
 
-Exercised (tests/robot_io/test_ros2_*.py, against ``python -m tests.ros2_emulator``):
-rmw_zenoh keys with Jazzy type hashes (from rosbags' Jazzy typestore), with
-``TypeHashNotSupported`` (what rmw_zenoh on Humble puts in its keys, per public
-implementations) and with a foreign hash, found through the emulator's rmw_zenoh-style
-liveliness tokens; zenoh-bridge-ros2dds keys; samples without attachment; a separate domain
-id and a namespace. Not verified without a real robot: interoperation with the real
-rmw_zenoh_cpp and zenoh-bridge-ros2dds (key and liveliness layouts of each release, the
-attachment's exact serialisation), real Humble/Iron/Jazzy/Rolling type hashes of the robot's
-own messages, QoS matching (transient-local, best-effort sensors), latency and loss on Wi-Fi,
-clock synchronisation between robot and us, TwistStamped drivers, CompressedImage from a real
-camera, and the robot's own cmd_vel timeout (the emulator stops after 0.5 s without commands,
-as most drivers do; if robot_io itself is killed, only that timeout stops the robot).
+Clock modes: both work. Under ``--clock realtime`` the node paces events to wall time from the
+first one; this backend emits the newest pose first, so later events never look early and
+the pacer never holds the control loop (checked by a test). The robot's time is real time, so
+a lockstep planning charge (``advance``) is waited out with the robot standing still.
+
+Exercised (tests/robot_io/test_ros2_*.py, against ``python -m tests.ros2_emulator`` as a
+separate process, through the real robot_io and mapper processes): rmw_zenoh keys with Jazzy
+type hashes (from rosbags' Jazzy typestore), with ``TypeHashNotSupported`` (what rmw_zenoh on
+Humble puts in its keys, per public implementations; set explicitly, and found from
+liveliness tokens), with a foreign RIHS01 hash (found from liveliness tokens); sensors without
+attachments; zenoh-bridge-ros2dds keys under a namespace; the robot on its own domain id, and
+on ours under a namespace; ``--clock realtime`` and lockstep. ``TwistStamped``, CompressedImage,
+16UC1 depth and the pose from /tf only are unit-tested, not driven end to end.
+
+Not verified without a real robot: interoperation with the real rmw_zenoh_cpp and
+zenoh-bridge-ros2dds (key and liveliness-token layouts of each release, the attachment's exact
+serialisation), the real type hashes of the robot's messages on Humble/Iron/Jazzy/Rolling, QoS
+matching (transient-local, best-effort sensor topics), latency, jitter and loss on Wi-Fi (a
+camera slower than ``EIS_ROS2_MAX_AGE_S`` makes every frame stale), clock synchronisation
+between robot computers, a robot whose odometry starts at zero (``EIS_ROS2_MAP_TO_ODOM`` or a
+map -> odom on its /tf), the robot's own cmd_vel timeout (the emulator stops after 0.5 s
+without commands, as most drivers do; if robot_io itself dies, only that timeout stops the
+robot).
 """
 
 from __future__ import annotations
@@ -58,6 +69,7 @@ import logging
 import math
 import os
 import queue
+import re
 import time
 from collections.abc import Callable, Iterator, Mapping
 
@@ -95,6 +107,8 @@ MAX_PATH_REACH_M = 200.0  # a waypoint further than this from the robot is a bad
 STOPPED_V_M_S, STOPPED_W_RAD_S = 0.02, 0.05
 SETTLE_MAX_S = 0.5  # after commanding zero, wait at most this long for odometry to say stopped
 HALT_GAP_S = 0.02
+WAIT_SLICE_S = 0.01
+REPEAT_REPORT_S = 5.0  # while idle, the same kind of fault is reported at most this often
 
 
 class Ros2Backend(Backend):
@@ -112,9 +126,17 @@ class Ros2Backend(Backend):
         own = {gid_for("robot_io", t.name) for t in schema.TOPICS}
         self.intake = Ros2Intake(config, own, clock())
         self.laser = LaserMount(config.laser_x_m, config.laser_z_m)
-        self.camera = conv.default_camera(640, 480, config.camera_z_m, math.radians(60.0))
+        self.camera = conv.default_camera(
+            640,
+            480,
+            math.radians(60.0),
+            config.camera_z_m,
+            config.camera_x_m,
+            config.camera_tilt_rad,
+        )
         self._limiter = TwistLimiter(config.limits)
         self._reported: set[str] = set()
+        self._fault_reported: dict[str, float] = {}
         self._moving = False
         self._poses_emitted = 0
         self.link = link_factory(config, self._queue.put)
@@ -153,10 +175,12 @@ class Ros2Backend(Backend):
                 return
             self.intake.push(raw)
 
-    def _events(self, flush: bool = False) -> Iterator[SensorEvent]:
-        """Pull samples and yield the events they release (camera model updated first)."""
+    def _events(self, first: bool = False) -> Iterator[SensorEvent]:
+        """Pull samples and yield the events they release (camera model updated first);
+        ``first``: only the newest pose."""
         self._pull()
-        for ev in self.intake.release(self._clock(), flush):
+        events = self.intake.release_newest_pose() if first else self.intake.release(self._clock())
+        for ev in events:
             if isinstance(ev, CameraEvent):
                 h, w = ev.rgb.shape[:2]
                 cam = self.intake.camera_for(w, h)
@@ -214,12 +238,22 @@ class Ros2Backend(Backend):
         Returns (as the generator's value) whether the node asked to stop.
         """
         yield from self._events()
+        self._pull()  # what arrived while the node published our events
         faults = self.intake.take_faults()
         conds = self._conditions(need_image)
         if faults or conds:
             self._reported |= conds.keys()
             raise BackendError("; ".join([*faults, *conds.values()]))
         return interrupted()
+
+    def _wait_until(self, t_s: float, interrupted: Callable[[], bool]) -> bool:
+        """Sleep until ``t_s`` in slices, so a stop (watchdog, e-stop) is seen within one
+        slice rather than one control period. True if interrupted."""
+        while (left := t_s - self._clock()) > 0:
+            time.sleep(min(left, WAIT_SLICE_S))
+            if interrupted():
+                return True
+        return False
 
     def _pose(self) -> Pose2D:
         pose = self.intake.map_pose()
@@ -241,7 +275,10 @@ class Ros2Backend(Backend):
         end = t0 + max(duration_s, 0.0)
         give_up = t0 + (c.startup_s if self._poses_emitted == 0 else 0.0)
         while True:
-            yield from self._events()
+            # the first event out is the newest pose, at once: under robot_io's realtime pacer
+            # it fixes the origin, and later events (held for the reorder window) never look
+            # early, so the pacer never blocks this backend's control loop
+            yield from self._events(first=self._poses_emitted == 0)
             now = self._clock()
             self.link.refresh()
             ready = self._poses_emitted > 0 and (not c.require_subscriber or self.link.matching)
@@ -255,6 +292,7 @@ class Ros2Backend(Backend):
         """Stream sensors; report each new failure once (the robot is not moving)."""
         self.link.refresh()
         yield from self._events()
+        self._pull()
         faults = self.intake.take_faults()
         conds = self._conditions()
         for kind in [k for k in self._reported if k not in conds]:
@@ -262,10 +300,23 @@ class Ros2Backend(Backend):
             log.info("robot recovered: %s", kind)
         new = [msg for kind, msg in conds.items() if kind not in self._reported]
         self._reported |= conds.keys()
+        faults = self._unreported(faults)
         if faults or new:
             if self._moving:
                 self._stop_now()
             raise BackendError("; ".join([*faults, *new]))
+
+    def _unreported(self, faults: list[str]) -> list[str]:
+        """Faults not reported in the last ``REPEAT_REPORT_S`` (a camera whose every frame is
+        stale must not flood /robot/status while idle); counts and logs stay complete."""
+        now = self._clock()
+        out = []
+        for fault in faults:
+            kind = re.sub(r"[-+]?\d[\d.]*", "#", fault)
+            if now - self._fault_reported.get(kind, -math.inf) >= REPEAT_REPORT_S:
+                self._fault_reported[kind] = now
+                out.append(fault)
+        return out
 
     def check(self, command: Command) -> str | None:
         """Why ``command`` cannot run now: malformed, or the robot is not ready."""
@@ -287,6 +338,9 @@ class Ros2Backend(Backend):
         if self.config.require_subscriber and not self.link.matching:
             self.link.wait_matching(0.5)
         self._pull()
+        faults = self.intake.take_faults()
+        if faults:  # found since the last idle report: refuse rather than start and fail
+            return "robot failure: " + "; ".join(faults)
         conds = self._conditions(need_image=command.action in CAMERA_ACTIONS)
         if conds:
             return "robot not ready: " + "; ".join(conds.values())
@@ -363,11 +417,10 @@ class Ros2Backend(Backend):
             else:
                 zero_since = None
             next_t += period
-            delay = next_t - self._clock()
-            if delay > 0:
-                time.sleep(delay)
-            else:
+            if self._clock() > next_t:
                 next_t = self._clock()
+            if self._wait_until(next_t, interrupted):
+                return True
 
     def _turn_to(self, yaw_rad: float, interrupted: Callable[[], bool]) -> Iterator[SensorEvent]:
         c = self.config
@@ -412,9 +465,11 @@ class Ros2Backend(Backend):
                     f"no camera frame on {c.robot_topic('image')} within "
                     f"{c.image_timeout_s:.1f} s of stopping"
                 )
-            time.sleep(period / 2)
+            if self._wait_until(self._clock() + period / 2, interrupted):
+                return True
         while self.intake.pending("camera"):
             if (yield from self._tick(interrupted, need_image=True)):
                 return True
-            time.sleep(period / 4)
+            if self._wait_until(self._clock() + period / 4, interrupted):
+                return True
         return False

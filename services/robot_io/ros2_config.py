@@ -73,6 +73,8 @@ ENV_DOC: dict[str, tuple[str, str]] = {
     "EIS_ROS2_LASER_X_M": ("0.0", "laser position on the body (republished on /tf)"),
     "EIS_ROS2_LASER_Z_M": ("0.3", ""),
     "EIS_ROS2_CAMERA_Z_M": ("1.0", "camera height (republished on /tf)"),
+    "EIS_ROS2_CAMERA_X_M": ("0.0", "camera ahead of base_link"),
+    "EIS_ROS2_CAMERA_TILT_RAD": ("0.0", "camera tilt, up positive"),
     "EIS_ROS2_V_MAX_M_S": ("0.3", "speed limit"),
     "EIS_ROS2_W_MAX_RAD_S": ("1.0", "yaw-rate limit"),
     "EIS_ROS2_A_MAX_M_S2": ("0.5", "acceleration limit"),
@@ -143,6 +145,8 @@ class Ros2Config:
     laser_x_m: float = 0.0
     laser_z_m: float = 0.3
     camera_z_m: float = 1.0
+    camera_x_m: float = 0.0
+    camera_tilt_rad: float = 0.0
     limits: MotionLimits = MotionLimits()
     follower: FollowerParams = FollowerParams()
     control_hz: float = 20.0
@@ -300,6 +304,8 @@ class Ros2Config:
             laser_x_m=_float(env, "EIS_ROS2_LASER_X_M", positive=False),
             laser_z_m=_float(env, "EIS_ROS2_LASER_Z_M", positive=False),
             camera_z_m=_float(env, "EIS_ROS2_CAMERA_Z_M", positive=False),
+            camera_x_m=_float(env, "EIS_ROS2_CAMERA_X_M", positive=False),
+            camera_tilt_rad=_float(env, "EIS_ROS2_CAMERA_TILT_RAD", positive=False),
             limits=MotionLimits(
                 v_max_m_s=_float(env, "EIS_ROS2_V_MAX_M_S"),
                 w_max_rad_s=_float(env, "EIS_ROS2_W_MAX_RAD_S"),

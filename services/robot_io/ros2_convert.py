@@ -7,6 +7,7 @@ an undecodable JPEG), so the caller drops that one message, counts it and carrie
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -157,19 +158,29 @@ def fit_depth(depth: np.ndarray | None, shape: tuple[int, int]) -> np.ndarray:
     return depth.astype(np.float32)
 
 
-def camera_model(info: Any, height_m: float) -> CameraModel:
-    """Pinhole intrinsics of a CameraInfo (``k``), mounted ``height_m`` above the floor."""
+def camera_model(
+    info: Any, height_m: float, forward_m: float = 0.0, tilt_rad: float = 0.0
+) -> CameraModel:
+    """Pinhole intrinsics of a CameraInfo (``k``) with the camera's mounting on the body."""
     k = [float(v) for v in info.k]
     w, h = int(info.width), int(info.height)
     if w <= 0 or h <= 0 or not _finite(*k) or k[0] <= 0 or k[4] <= 0:
         raise ValueError(f"camera info {w}x{h} with K {k}")
-    return CameraModel(w, h, k[0], k[4], k[2], k[5], height_m)
+    return CameraModel(w, h, k[0], k[4], k[2], k[5], height_m, forward_m, tilt_rad)
 
 
-def default_camera(width_px: int, height_px: int, height_m: float, hfov_rad: float) -> CameraModel:
+def default_camera(
+    width_px: int,
+    height_px: int,
+    hfov_rad: float,
+    height_m: float,
+    forward_m: float = 0.0,
+    tilt_rad: float = 0.0,
+) -> CameraModel:
     """A centred pinhole model of the given horizontal field of view (no CameraInfo yet)."""
     f = width_px / 2 / math.tan(hfov_rad / 2)
-    return CameraModel(width_px, height_px, f, f, width_px / 2, height_px / 2, height_m)
+    cx, cy = width_px / 2, height_px / 2
+    return CameraModel(width_px, height_px, f, f, cx, cy, height_m, forward_m, tilt_rad)
 
 
 def scale_camera(cam: CameraModel, width_px: int, height_px: int) -> CameraModel:
@@ -177,14 +188,14 @@ def scale_camera(cam: CameraModel, width_px: int, height_px: int) -> CameraModel
     if (cam.width_px, cam.height_px) == (width_px, height_px):
         return cam
     sx, sy = width_px / cam.width_px, height_px / cam.height_px
-    return CameraModel(
-        width_px,
-        height_px,
-        cam.fx_px * sx,
-        cam.fy_px * sy,
-        cam.cx_px * sx,
-        cam.cy_px * sy,
-        cam.height_m,
+    return dataclasses.replace(
+        cam,
+        width_px=width_px,
+        height_px=height_px,
+        fx_px=cam.fx_px * sx,
+        fy_px=cam.fy_px * sy,
+        cx_px=cam.cx_px * sx,
+        cy_px=cam.cy_px * sy,
     )
 
 

@@ -217,7 +217,8 @@ class Ros2Intake:
             self.depth = (stamp, msg)
 
     def _on_camera_info(self, msg: Any, raw: RawSample) -> None:
-        cam = conv.camera_model(msg, self.config.camera_z_m)
+        c = self.config
+        cam = conv.camera_model(msg, c.camera_z_m, c.camera_x_m, c.camera_tilt_rad)
         self.silence.touch("camera_info", raw.recv_s)
         if cam != self.camera:
             log.info("camera intrinsics from the robot: %s", cam)
@@ -268,6 +269,18 @@ class Ros2Intake:
             heapq.heappop(self._held)
             events.extend(self._events_of(top))
         return events
+
+    def release_newest_pose(self) -> list[SensorEvent]:
+        """Only the newest held pose event, dropping everything held before it (start-up: the
+        first event out should be as fresh as possible, see ``Ros2Backend.advance``)."""
+        poses = [h for h in self._held if h.kind == "pose"]
+        if not poses:
+            return []
+        newest = max(poses)
+        self.counts["startup_skipped"] += len(self._held) - 1
+        self._held = [h for h in self._held if h.stamp_ns > newest.stamp_ns]
+        heapq.heapify(self._held)
+        return self._events_of(newest)
 
     def _events_of(self, held: _Held) -> list[SensorEvent]:
         stamp = held.stamp_ns

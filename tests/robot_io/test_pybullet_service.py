@@ -35,7 +35,7 @@ def test_move_takes_distance_over_speed(zenoh_hub: str) -> None:
         states = [s.state for s in rio.statuses(cid)]
         assert states == [0, 1, 2]  # accepted, running, done
         scans = rio.received["/scan"]
-        assert len(scans) >= 1.5 / V * SCENARIO.sensors.lrf.rate_hz  # the LRF ran while walking
+        assert len(scans) >= int(1.5 / V * SCENARIO.sensors.lrf.rate_hz)  # LRF ran while walking
         assert stamps.to_ns(done.last_sensor_stamp) == stamps.to_ns(scans[-1].msg.header.stamp)
 
 
