@@ -94,7 +94,10 @@ def draw_summary(document: dict[str, Any], grid_msg: Any | None, png: Path) -> N
             xytext=(8, 8),
             textcoords="offset points",
         )
-    for i, step in enumerate(document.get("steps", []), start=1):
+    observations = [s for s in document.get("steps", [])
+                    if s.get("action") in ("look_around", "observe", "verify")
+                    and s.get("state") == "done"]
+    for i, step in enumerate(observations, start=1):
         if step.get("target_m"):
             ax.annotate(
                 str(i),

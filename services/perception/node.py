@@ -1,0 +1,237 @@
+"""perception service: colour candidates, SIFT verification, orientation beliefs.
+
+Inputs: ``/camera/image_raw`` (rgb8/bgr8), ``/camera/depth`` (32FC1 m, registered),
+``/camera/camera_info``, ``/tf`` (camera pose at each image's stamp), ``/robot/status``
+(which action an image belongs to; an action's end).
+Outputs: ``/perception/candidates`` (eis_msgs/CandidateArray: id, class, position and
+covariance, state, orientation belief, inliers history; ``last_image_stamp`` = every image
+up to it processed) and ``/perception/markers`` (visualization_msgs/MarkerArray).
+
+Every image feeds colour detection and the tracker; SIFT verification runs on the images of
+``verify`` actions only (the paper's two observation actions: observe for the map and
+candidates, verify by local features). Prior knowledge: the object models (per-face
+textures) and sizes of the scenario's classes, and the shipped appearance model.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from services.bus import codec, schema, stamps
+from services.bus.cli_args import add_bus_args, bus_config
+from services.bus.lifecycle import setup_logging, stop_on_signals
+from services.bus.node_runner import Output, run_handler
+from services.bus.tf_buffer import TfBuffer, TfLookupError
+from services.bus.zenoh_bus import Received
+from services.perception.core.camera import CameraPose, Intrinsics
+from services.perception.core.pipeline import PerceptionCore
+from services.perception.core.tracker import REJECTED, VERIFIED
+
+log = logging.getLogger("perception")
+
+STATE_CODES = {"candidate": 0, VERIFIED: 1, REJECTED: 2}
+TERMINAL_STATES = (2, 3)
+RUNNING = 1
+UNPAIRED_WAIT_NS = 2_000_000_000  # drop an image whose depth (or vice versa) never came
+COLOURS = {0: (0.0, 1.0, 0.0), 1: (0.0, 0.5, 1.0), 2: (0.5, 0.5, 0.5)}
+
+
+@dataclass
+class PerceptionHandler:
+    """Perception as a message handler (see the module docstring)."""
+
+    core: PerceptionCore
+    name: str = "perception"
+    inputs: tuple = (schema.CAMERA_INFO, schema.IMAGE, schema.DEPTH, schema.TF,
+                     schema.ROBOT_STATUS)
+    outputs: tuple = (schema.CANDIDATES, schema.PERCEPTION_MARKERS)
+    requires: tuple = ()
+    tf: TfBuffer = field(default_factory=TfBuffer)
+    intrinsics: Intrinsics | None = None
+    images: dict[int, Any] = field(default_factory=dict)
+    depths: dict[int, Any] = field(default_factory=dict)
+    verify_windows: list[list[Any]] = field(default_factory=list)  # [start, end] stamps
+    acks: list[tuple[int, int, str]] = field(default_factory=list)  # (upto, image, action)
+    seen_image_ns: int = 0
+    last_image_ns: int = 0
+    frames_dropped: int = 0
+
+    def start(self) -> Sequence[Output]:
+        return ()
+
+    def tick(self, wall_s: float) -> Sequence[Output]:
+        return ()
+
+    def handle(self, received: Received) -> Sequence[Output]:
+        topic, msg = received.topic, received.msg
+        if topic is schema.TF:
+            self.tf.add_message(msg)
+        elif topic is schema.CAMERA_INFO:
+            self.intrinsics = Intrinsics.from_k(np.asarray(msg.k), msg.width, msg.height)
+        elif topic is schema.ROBOT_STATUS:
+            if msg.state == RUNNING and msg.action == "verify":
+                self.verify_windows.append([stamps.to_ns(msg.header.stamp), None])
+            elif msg.state in TERMINAL_STATES:
+                if msg.action == "verify" and self.verify_windows:
+                    self.verify_windows[-1][1] = stamps.to_ns(msg.header.stamp)
+                self.acks.append((stamps.to_ns(msg.last_sensor_stamp),
+                                  stamps.to_ns(msg.last_image_stamp), msg.action))
+        elif topic in (schema.IMAGE, schema.DEPTH):
+            store = self.images if topic is schema.IMAGE else self.depths
+            store[stamps.to_ns(msg.header.stamp)] = msg
+        return self._process_ready() + self._acknowledge()
+
+    def _process_ready(self) -> list[Output]:
+        """Process every frame whose image, depth and camera pose have all arrived."""
+        outputs: list[Output] = []
+        newest_tf = self.tf.latest_stamp_ns(schema.FRAME_ODOM, schema.FRAME_BASE) or 0
+        for stamp_ns in sorted(set(self.images) | set(self.depths)):
+            paired = stamp_ns in self.images and stamp_ns in self.depths
+            if not paired:
+                if newest_tf - stamp_ns > UNPAIRED_WAIT_NS:
+                    self.images.pop(stamp_ns, None)
+                    self.depths.pop(stamp_ns, None)
+                    self._drop(stamp_ns, "image without depth (or depth without image)")
+                continue
+            if newest_tf < stamp_ns:
+                continue  # its camera pose has not arrived yet
+            image, depth = self.images.pop(stamp_ns), self.depths.pop(stamp_ns)
+            self.seen_image_ns = max(self.seen_image_ns, stamp_ns)
+            if self._process(stamp_ns, image, depth):
+                outputs += self._publish(self.last_image_ns)
+        return outputs
+
+    def _acknowledge(self) -> list[Output]:
+        """Publish for each ended action once its last image has been processed.
+
+        Topics may arrive out of order with each other (a status before the action's last
+        depth image), so the acknowledgement waits for that frame, not for the status.
+        """
+        outputs: list[Output] = []
+        while self.acks:
+            upto_ns, image_ns, _action = self.acks[0]
+            waiting = any(t <= image_ns for t in (*self.images, *self.depths))
+            if self.seen_image_ns < image_ns or waiting:
+                break
+            self.acks.pop(0)
+            outputs += self._publish(max(upto_ns, self.last_image_ns))
+        return outputs
+
+    def _process(self, stamp_ns: int, image: Any, depth: Any) -> bool:
+        if self.intrinsics is None:
+            return self._drop(stamp_ns, "no camera_info yet")
+        try:
+            cam = self.tf.lookup(schema.FRAME_MAP, image.header.frame_id or schema.FRAME_CAMERA,
+                                 stamp_ns)
+        except TfLookupError as exc:
+            return self._drop(stamp_ns, f"no camera pose ({exc})")
+        pose = CameraPose.from_yaw_pitch([cam.x_m, cam.y_m, cam.z_m], cam.yaw_rad, cam.pitch_rad)
+        rgb = _image_array(image)
+        depth_m = _depth_array(depth)
+        if rgb is None or depth_m is None:
+            return self._drop(stamp_ns, f"malformed image ({image.encoding}, {depth.encoding})")
+        self.core.process_frame(stamp_ns / 1e9, rgb, image.encoding, depth_m, self.intrinsics,
+                                pose, verify=self._is_verify(stamp_ns))
+        self.last_image_ns = max(self.last_image_ns, stamp_ns)
+        return True
+
+    def _is_verify(self, stamp_ns: int) -> bool:
+        """Whether the image was taken during a verify action (by stamp: order-proof)."""
+        return any(start <= stamp_ns and (end is None or stamp_ns <= end)
+                   for start, end in self.verify_windows)
+
+    def _drop(self, stamp_ns: int, why: str) -> bool:
+        self.frames_dropped += 1
+        log.warning("image at %.3f s dropped: %s [%d dropped]", stamp_ns / 1e9, why,
+                    self.frames_dropped)
+        return False
+
+    def _publish(self, upto_ns: int) -> list[Output]:
+        cands, markers = [], []
+        for i, tr in enumerate(self.core.candidates()):
+            state = STATE_CODES.get(tr.state, 0)
+            pos = tr.position_m
+            cov = tr.covariance_m2
+            cands.append(codec.make(
+                "eis_msgs/msg/Candidate", id=tr.id, class_name=tr.class_name,
+                position=codec.make("geometry_msgs/msg/Point", x=float(pos[0]),
+                                    y=float(pos[1]), z=float(pos[2])),
+                covariance_xy=[cov[0, 0], cov[0, 1], cov[1, 0], cov[1, 1]], state=state,
+                orientation_belief=np.asarray(tr.belief, dtype=float),
+                inliers_history=[int(v) for v in tr.inliers_history],
+                detections=int(tr.detections),
+            ))
+            markers.append(_marker(i, tr.id, pos, state, upto_ns))
+        header = stamps.header(self.last_image_ns, schema.FRAME_MAP)
+        array = codec.make(schema.CANDIDATES.type, header=header,
+                           last_image_stamp=stamps.from_ns(upto_ns), candidates=cands)
+        return [Output(schema.CANDIDATES, array),
+                Output(schema.PERCEPTION_MARKERS,
+                       codec.make(schema.PERCEPTION_MARKERS.type, markers=markers))]
+
+
+def _image_array(msg: Any) -> np.ndarray | None:
+    channels = {"rgb8": 3, "bgr8": 3}.get(msg.encoding)
+    data = np.asarray(msg.data, dtype=np.uint8)
+    if channels is None or data.size != msg.height * msg.width * channels:
+        return None
+    return data.reshape(msg.height, msg.width, channels)
+
+
+def _depth_array(msg: Any) -> np.ndarray | None:
+    data = np.asarray(msg.data, dtype=np.uint8)
+    if msg.encoding != "32FC1" or data.size != msg.height * msg.width * 4:
+        return None
+    return data.view(np.float32).reshape(msg.height, msg.width)
+
+
+def _marker(index: int, label: str, pos: np.ndarray, state: int, stamp_ns: int) -> Any:
+    r, g, b = COLOURS[state]
+    return codec.make(
+        "visualization_msgs/msg/Marker", header=stamps.header(stamp_ns, schema.FRAME_MAP),
+        ns="candidates", id=index, type=2, action=0, text=label,
+        pose=codec.make("geometry_msgs/msg/Pose",
+                        position=codec.make("geometry_msgs/msg/Point", x=float(pos[0]),
+                                            y=float(pos[1]), z=float(pos[2])),
+                        orientation=codec.make("geometry_msgs/msg/Quaternion", w=1.0)),
+        scale=codec.make("geometry_msgs/msg/Vector3", x=0.3, y=0.3, z=0.3),
+        color=codec.make("std_msgs/msg/ColorRGBA", r=r, g=g, b=b, a=0.8),
+    )
+
+
+def parse_args(argv: list[str]) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="eis service perception",
+                                description=__doc__.split("\n")[0])
+    p.add_argument("--scenario", default="paper_fig10", help="scenario: the object models")
+    add_bus_args(p)
+    return p.parse_args(argv)
+
+
+def build_handler(argv: list[str]) -> PerceptionHandler:
+    """A fresh perception service for these flags (also what ``eis replay`` builds)."""
+    from sim.scenario import load_scenario
+    from sim.textures import face_textures
+
+    args = parse_args(argv)
+    sc = load_scenario(args.scenario)
+    refs = {name: face_textures(name) for name in sc.classes}
+    sizes = {name: c.size_m for name, c in sc.classes.items()}
+    return PerceptionHandler(PerceptionCore(refs, sizes))
+
+
+def main(argv: list[str]) -> int:
+    """Entry point of ``eis service perception``."""
+    setup_logging("perception")
+    stop = stop_on_signals()
+    try:
+        handler = build_handler(argv)
+    except Exception as exc:
+        log.error("cannot start: %s", exc)
+        return 1
+    return run_handler(handler, bus_config(parse_args(argv)), stop)

@@ -1,0 +1,363 @@
+"""The planner's executive: look around, then plan -> execute the first group -> replan.
+
+A pure message handler (see ``services.bus.node_runner``): its decisions depend only on the
+messages it receives, so a lockstep mission replays bit for bit. Protocol, per action:
+send a command, wait for its terminal ``/robot/status`` (stamp S = the action's last sensor
+stamp), wait until ``/map``, ``/mapper/regions`` and ``/perception/candidates`` have processed
+everything up to S (a consistent state), then continue the group's remaining commands or
+plan again. A plan with no group worth observing sends the robot home and ends the mission
+with ``/summary``.
+
+Groups become commands: a region -> move to its entry point, observe facing its centroid;
+an object group -> move to the first viewpoint of its verification plan, verify facing the
+members. Unreachable targets and failed actions drop the group (logged, with the reason)
+for the rest of the mission after ``MAX_FAILURES``; a candidate that failed
+``MAX_VERIFY_ATTEMPTS`` verifications is given up (it stays a candidate in the summary).
+
+Deadline margin: actual action durations are compared with the plan's estimates; under a
+hard deadline (L3) the planner scales its time estimates by the worst ratio seen (>= 1), so
+it keeps planning inside the deadline even when its travel estimates are optimistic.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from services.bus import codec, schema, stamps
+from services.bus.node_runner import Output
+from services.bus.zenoh_bus import Received
+from services.planner.core import Loss, Plan, PlannerParams, VerificationTables, plan_observations
+from services.planner.summary import mission_summary
+from services.planner.world_model import WorldModel, bearing
+
+log = logging.getLogger("planner")
+
+DONE, FAILED = 2, 3
+MAX_FAILURES = 2
+MAX_VERIFY_ATTEMPTS = 4
+LOOK_AROUND_PAN_RAD = (-0.6, 0.0, 0.6)
+OBSERVE_PAN_RAD = (-0.7, 0.0, 0.7)
+HEARTBEAT_S = 0.2
+WAIT_WARN_S = 10.0
+
+
+@dataclass(frozen=True)
+class Mission:
+    """Everything fixed for a mission: parameters, loss, home, clock charge."""
+
+    params: PlannerParams
+    loss: Loss
+    loss_name: str
+    goal_xy: tuple[float, float]
+    scenario: str
+    planning_charge_s: float  # lockstep: sim time charged per planning cycle
+    hard_deadline: bool
+
+
+@dataclass
+class Step:
+    """A command to send, and what the plan expected it to take."""
+
+    action: str
+    fields: dict[str, Any]
+    estimate_s: float = math.nan
+    group_id: str = ""
+    target_xy: tuple[float, float] | None = None
+
+
+@dataclass
+class Executive:
+    """See the module docstring."""
+
+    mission: Mission
+    world: WorldModel
+    name: str = "planner"
+    inputs: tuple = (schema.MAP, schema.REGIONS, schema.CANDIDATES, schema.ROBOT_STATUS)
+    outputs: tuple = (schema.ROBOT_COMMAND, schema.PLAN, schema.PLANNER_MARKERS, schema.SUMMARY)
+    requires: tuple = ("recorder", "robot_io", "mapper", "perception")
+    tables: VerificationTables = field(default_factory=VerificationTables)
+    next_id: int = 1
+    in_flight: Step | None = None
+    in_flight_id: int = 0
+    queue: list[Step] = field(default_factory=list)
+    wait_upto_ns: int | None = None
+    start_ns: int | None = None
+    now_ns: int = 0
+    robot_xy: tuple[float, float] = (math.nan, math.nan)
+    cycle: int = 0
+    plans: list[dict] = field(default_factory=list)
+    steps_done: list[dict] = field(default_factory=list)
+    path_m: list[list[float]] = field(default_factory=list)
+    failures: Counter = field(default_factory=Counter)
+    excluded: set[str] = field(default_factory=set)
+    verify_attempts: Counter = field(default_factory=Counter)
+    time_ratio: float = 1.0
+    finishing: str = ""
+    finished: bool = False
+    _last_beat_s: float = 0.0
+    _wait_since_s: float | None = None
+    _rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
+
+    # -- Handler -----------------------------------------------------------------------
+    def start(self) -> Sequence[Output]:
+        """The paper's initial state: observe several directions at the entrance."""
+        self.robot_xy = self.mission.goal_xy
+        self.path_m.append(list(self.robot_xy))
+        step = Step("look_around", {"pan_rad": list(LOOK_AROUND_PAN_RAD)}, group_id="initial")
+        return self._send(step)
+
+    def handle(self, received: Received) -> Sequence[Output]:
+        topic, msg = received.topic, received.msg
+        if topic is schema.ROBOT_STATUS:
+            return self._on_status(msg)
+        self.world.update(topic.name, msg)
+        return self._maybe_continue()
+
+    def tick(self, wall_s: float) -> Sequence[Output]:
+        """Heartbeats while an action runs; a log line when the state is late."""
+        out: list[Output] = []
+        if self.in_flight is not None and wall_s - self._last_beat_s >= HEARTBEAT_S:
+            self._last_beat_s = wall_s
+            out.append(Output(schema.ROBOT_COMMAND, codec.make(
+                schema.ROBOT_COMMAND.type, command_id=0, action="heartbeat", yaw_rad=math.nan)))
+        if self.wait_upto_ns is not None and not self.finished:
+            if self._wait_since_s is None:
+                self._wait_since_s = wall_s
+            elif wall_s - self._wait_since_s > WAIT_WARN_S:
+                log.warning("still waiting for map/regions/candidates up to %.3f s "
+                            "(map, regions or candidates stopped arriving?)",
+                            self.wait_upto_ns / 1e9)
+                self._wait_since_s = wall_s
+        else:
+            self._wait_since_s = None
+        return out
+
+    # -- status and consistency ----------------------------------------------------------
+    def _on_status(self, msg: Any) -> Sequence[Output]:
+        if self.in_flight is None or msg.command_id != self.in_flight_id:
+            return ()
+        stamp_ns = stamps.to_ns(msg.header.stamp)
+        if self.start_ns is None:
+            self.start_ns = stamp_ns
+        self.now_ns = stamp_ns
+        if msg.state not in (DONE, FAILED):
+            return ()
+        step = self.in_flight
+        self.in_flight = None
+        if math.isfinite(msg.pose_x_m) and math.isfinite(msg.pose_y_m):
+            self.robot_xy = (float(msg.pose_x_m), float(msg.pose_y_m))
+        self._record(step, msg)
+        self.wait_upto_ns = stamps.to_ns(msg.last_sensor_stamp)
+        if msg.state == FAILED:
+            self._failed(step, msg.reason)
+        return self._maybe_continue()
+
+    def _record(self, step: Step, msg: Any) -> None:
+        if step.action == "move" and msg.state == DONE:
+            self.path_m += [[float(x), float(y)] for x, y in
+                            zip(step.fields["path_x_m"], step.fields["path_y_m"], strict=True)]
+        self.path_m.append(list(self.robot_xy))
+        if msg.state == DONE and math.isfinite(step.estimate_s) and step.estimate_s > 1.0:
+            ratio = float(msg.duration_s) / step.estimate_s
+            if self.mission.hard_deadline:
+                self.time_ratio = min(2.0, max(self.time_ratio, ratio))
+        self.steps_done.append({
+            "command_id": int(msg.command_id), "action": step.action, "group": step.group_id,
+            "target_m": list(step.target_xy) if step.target_xy else list(self.robot_xy),
+            "state": "done" if msg.state == DONE else "failed", "reason": msg.reason,
+            "duration_s": float(msg.duration_s), "estimate_s": step.estimate_s,
+            "t_s": self._elapsed_s(),
+        })
+
+    def _failed(self, step: Step, reason: str) -> None:
+        log.warning("%s for %s failed: %s", step.action, step.group_id or "-", reason)
+        self.queue.clear()
+        if step.group_id and step.group_id not in ("initial", "home"):
+            self.failures[step.group_id] += 1
+            if self.failures[step.group_id] >= MAX_FAILURES:
+                self._exclude(step.group_id, f"failed {MAX_FAILURES} times: {reason}")
+
+    def _exclude(self, group_id: str, reason: str) -> None:
+        members = group_id.split(":", 1)[-1].split("+")
+        log.warning("dropping group %s for the rest of the mission: %s", group_id, reason)
+        self.excluded.update(members)
+
+    def _maybe_continue(self) -> Sequence[Output]:
+        if self.in_flight is not None or self.finished or self.wait_upto_ns is None:
+            return ()
+        if not self.world.consistent(self.wait_upto_ns):
+            return ()
+        self.wait_upto_ns = None
+        if self.finishing:
+            return self._finish()
+        if self.queue:
+            return self._send(self.queue.pop(0))
+        return self._plan()
+
+    # -- planning ------------------------------------------------------------------------
+    def _elapsed_s(self) -> float:
+        return 0.0 if self.start_ns is None else (self.now_ns - self.start_ns) / 1e9
+
+    def _plan(self) -> Sequence[Output]:
+        self.cycle += 1
+        m = self.mission
+        scale = self.time_ratio if m.hard_deadline else 1.0
+        params = replace(m.params, t_verify_s=m.params.t_verify_s * scale,
+                         t_map_s=m.params.t_map_s * scale)
+        elapsed = self._elapsed_s() + m.planning_charge_s
+        state = self.world.state(self.robot_xy, m.goal_xy, elapsed, self.excluded)
+        plan = plan_observations(state, params, m.loss,
+                                 self.world.travel_time_fn(m.params.v_robot_m_s, scale),
+                                 self.world.p_recog_fn(), self.tables, rng=self._rng)
+        for dropped in plan.dropped:
+            log.info("group dropped by the planner: %s", dropped)
+        self.plans.append(self._plan_record(plan))
+        outputs = [Output(schema.PLAN, self._plan_msg(plan))]
+        steps = self._steps_for(plan)
+        if not steps:
+            return outputs + self._go_home("nothing left worth observing")
+        self.queue = steps[1:]
+        return outputs + self._send(steps[0], charge=True)
+
+    def _steps_for(self, plan: Plan) -> list[Step]:
+        action = plan.next_action
+        if action.kind not in ("verify", "observe_region") or not action.target_m:
+            return []
+        target = (float(action.target_m[0]), float(action.target_m[1]))
+        group = next((g for g in plan.groups if g.id == action.group_id), None)
+        move = self._move_step(target, action.group_id, plan.steps[0].t_mov_s)
+        if move is None:
+            self._exclude(action.group_id, f"no path to {np.round(target, 2).tolist()}")
+            return self._replan_now()
+        steps = [move] if move.fields["path_x_m"] else []
+        if action.kind == "observe_region":
+            centroid = self.world.region_centroid(group.members[0] if group else "")
+            yaw = bearing(target, centroid) if centroid else math.nan
+            steps.append(Step("observe", {"yaw_rad": yaw, "pan_rad": list(OBSERVE_PAN_RAD)},
+                              self.mission.params.t_map_s, action.group_id, target))
+            return steps
+        members = [self.world.candidate(cid) for cid in (group.members if group else [])]
+        members = [c for c in members if c is not None and c.state == 0]
+        for c in members:
+            self.verify_attempts[c.id] += 1
+            if self.verify_attempts[c.id] > MAX_VERIFY_ATTEMPTS:
+                self._exclude(c.id, f"not verified after {MAX_VERIFY_ATTEMPTS} attempts")
+        members = [c for c in members if c.id not in self.excluded]
+        if not members:
+            return self._replan_now()
+        bearings = [bearing(target, (c.position.x, c.position.y)) for c in members]
+        yaw = math.atan2(np.mean(np.sin(bearings)), np.mean(np.cos(bearings)))
+        spread = max(abs(math.remainder(b - yaw, 2 * math.pi)) for b in bearings)
+        pans = [0.0] if spread < math.radians(20) else \
+            [math.remainder(b - yaw, 2 * math.pi) for b in bearings]
+        steps.append(Step("verify", {"yaw_rad": yaw, "pan_rad": pans,
+                                     "target_id": "+".join(c.id for c in members)},
+                          self.mission.params.t_verify_s * len(pans), action.group_id, target))
+        return steps
+
+    def _replan_now(self) -> list[Step]:
+        """After dropping a group: plan again at once (no robot action in between)."""
+        return [Step("observe", {"pan_rad": [0.0]}, group_id="replan")]
+
+    def _move_step(self, target: tuple[float, float], group_id: str, estimate_s: float
+                   ) -> Step | None:
+        if math.dist(self.robot_xy, target) < 0.05:
+            return Step("move", {"path_x_m": [], "path_y_m": []}, 0.0, group_id, target)
+        path = self.world.path(self.robot_xy, target)
+        if path is None or len(path) == 0:
+            return None
+        path = _simplify(np.asarray(path, float))
+        return Step("move", {"path_x_m": path[:, 0].tolist(), "path_y_m": path[:, 1].tolist()},
+                    estimate_s, group_id, target)
+
+    def _go_home(self, reason: str) -> Sequence[Output]:
+        self.finishing = reason
+        move = self._move_step(self.mission.goal_xy, "home", math.nan)
+        if move is None or not move.fields["path_x_m"]:
+            if move is None:
+                self.finishing = f"{reason}; no path home"
+            return self._finish()
+        return self._send(move)
+
+    def _finish(self) -> Sequence[Output]:
+        self.finished = True
+        doc = mission_summary(self)
+        log.info("mission done after %.1f s: %s", doc["total_time_s"], doc["stop_reason"])
+        msg = codec.make(
+            schema.SUMMARY.type, header=stamps.header(self.now_ns, schema.FRAME_MAP),
+            stop_reason=doc["stop_reason"], verified_count=len(doc["verified"]),
+            candidate_count=len(doc["candidates"]), unknown_area_m2=doc["unknown_area_m2"],
+            total_time_s=doc["total_time_s"], json=json.dumps(doc, sort_keys=True),
+        )
+        return [Output(schema.SUMMARY, msg)]
+
+    # -- commands and messages -------------------------------------------------------------
+    def _send(self, step: Step, charge: bool = False) -> Sequence[Output]:
+        if step.group_id == "replan":
+            self.wait_upto_ns = -1
+            return self._maybe_continue()
+        cid = self.next_id
+        self.next_id += 1
+        self.in_flight, self.in_flight_id = step, cid
+        fields = {"yaw_rad": math.nan, **step.fields}
+        msg = codec.make(
+            schema.ROBOT_COMMAND.type, header=stamps.header(self.now_ns, schema.FRAME_MAP),
+            command_id=cid, action=step.action, target_id=fields.pop("target_id", ""),
+            planning_charge_s=self.mission.planning_charge_s if charge else 0.0, **fields,
+        )
+        return [Output(schema.ROBOT_COMMAND, msg)]
+
+    def _plan_record(self, plan: Plan) -> dict:
+        return {"cycle": self.cycle, "elapsed_s": self._elapsed_s(),
+                "groups": [s.group_id for s in plan.steps], "value": plan.total_value,
+                "time_s": plan.total_time_s, "loss": plan.loss_value, "utility": plan.utility,
+                "group_values": {g.id: g.value for g in plan.groups},
+                "next_action": plan.next_action.kind}
+
+    def _plan_msg(self, plan: Plan) -> Any:
+        groups = {g.id: g for g in plan.groups}
+        items = []
+        for s in plan.steps:
+            g = groups.get(s.group_id)
+            target = g.entry_points_m[0] if g and g.entry_points_m else [math.nan, math.nan]
+            items.append(codec.make(
+                "eis_msgs/msg/PlanGroup", kind=s.kind, id=s.group_id,
+                members=list(g.members) if g else [], value=float(s.value),
+                t_mov_s=_f(s.t_mov_s), t_obs_s=_f(s.t_obs_s), t_cum_s=_f(s.t_cum_s),
+                target=codec.make("geometry_msgs/msg/Point", x=float(target[0]),
+                                  y=float(target[1])),
+            ))
+        return codec.make(
+            schema.PLAN.type, header=stamps.header(self.now_ns, schema.FRAME_MAP),
+            cycle=self.cycle, loss=self.mission.loss_name, elapsed_s=self._elapsed_s(),
+            value=_f(plan.total_value), time_s=_f(plan.total_time_s),
+            loss_value=_f(plan.loss_value), utility=_f(plan.utility), groups=items,
+            next_action=plan.next_action.kind,
+        )
+
+
+def _f(x: float) -> float:
+    return float(x)
+
+
+def _simplify(path: np.ndarray, tol_m: float = 0.02) -> np.ndarray:
+    """Drop collinear grid waypoints (keep turns and the goal)."""
+    if len(path) <= 2:
+        return path[1:] if len(path) == 2 else path
+    keep = [0]
+    for i in range(1, len(path) - 1):
+        a, b, c = path[keep[-1]], path[i], path[i + 1]
+        ab, ac = b - a, c - a
+        cross = abs(ab[0] * ac[1] - ab[1] * ac[0]) / max(np.linalg.norm(ac), 1e-9)
+        if cross > tol_m:
+            keep.append(i)
+    keep.append(len(path) - 1)
+    return path[keep[1:]]

@@ -1,0 +1,78 @@
+"""planner service: the paper's two-level observation planner and the mission's executive.
+
+Inputs: ``/map`` (travel times on it), ``/mapper/regions`` (unknown regions, entry points),
+``/perception/candidates`` (candidates, orientation beliefs -> P_recog), ``/robot/status``.
+Outputs: ``/robot/command`` (one action at a time, plus heartbeats), ``/planner/plan`` (each
+cycle's ordered groups with V, t, L, U), ``/planner/markers``, ``/summary`` (at the end).
+
+Prior knowledge and the parameters the paper leaves out come from the scenario's ``[prior]``
+and ``[planner]`` sections; ``--loss`` picks L1 (none), L2 (soft) or L3 (hard) and
+``--t-limit`` / ``--k-limit`` override the scenario's deadline. See ``executive.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+
+from services.bus.cli_args import add_bus_args, bus_config
+from services.bus.lifecycle import setup_logging, stop_on_signals
+from services.bus.node_runner import run_handler
+from services.perception.core.appearance import AppearanceModel
+from services.planner.core import ClassPrior, PlannerParams, make_loss
+from services.planner.executive import Executive, Mission
+from services.planner.world_model import WorldModel
+
+log = logging.getLogger("planner")
+
+LOCKSTEP_PLANNING_CHARGE_S = 0.5
+
+
+def parse_args(argv: list[str]) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="eis service planner", description=__doc__.split("\n")[0])
+    p.add_argument("--scenario", default="paper_fig10", help="scenario: prior + parameters")
+    p.add_argument("--loss", default="none", help="none|soft|hard (or L1|L2|L3)")
+    p.add_argument("--t-limit", type=float, default=None, help="deadline t_limit in s")
+    p.add_argument("--k-limit", type=float, default=None, help="soft-deadline k_limit")
+    p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
+    p.add_argument("--planning-charge-s", type=float, default=None,
+                   help=f"sim s charged per planning cycle (lockstep default "
+                        f"{LOCKSTEP_PLANNING_CHARGE_S}; realtime: 0, planning takes real time)")
+    add_bus_args(p)
+    return p.parse_args(argv)
+
+
+def build_handler(argv: list[str]) -> Executive:
+    """A fresh planner for these flags (also what ``eis replay`` builds)."""
+    from sim.scenario import load_scenario
+
+    args = parse_args(argv)
+    sc = load_scenario(args.scenario)
+    pp = sc.planner
+    t_limit = pp.t_limit_s if args.t_limit is None else args.t_limit
+    k_limit = pp.k_limit if args.k_limit is None else args.k_limit
+    loss = make_loss(args.loss, t_limit, k_limit)
+    params = PlannerParams(v_robot_m_s=sc.robot.v_robot_m_s, t_verify_s=pp.t_verify_s,
+                           t_map_s=pp.t_map_s, k_area=pp.k_area)
+    charge = args.planning_charge_s
+    if charge is None:
+        charge = LOCKSTEP_PLANNING_CHARGE_S if args.clock == "lockstep" else 0.0
+    classes = {name: ClassPrior(c.value, c.expected_number, pp.max_recognisable_range_m)
+               for name, c in sc.classes.items()}
+    mission = Mission(params, loss, args.loss, tuple(sc.robot.goal_m), sc.name, charge,
+                      hard_deadline=args.loss.lower() in ("hard", "l3"))
+    world = WorldModel(sc.robot.radius_m, sc.sensors.camera.height_m, classes,
+                       AppearanceModel.load())
+    return Executive(mission, world)
+
+
+def main(argv: list[str]) -> int:
+    """Entry point of ``eis service planner``."""
+    setup_logging("planner")
+    stop = stop_on_signals()
+    try:
+        handler = build_handler(argv)
+    except Exception as exc:
+        log.error("cannot start: %s", exc)
+        return 1
+    return run_handler(handler, bus_config(parse_args(argv)), stop)

@@ -1,0 +1,74 @@
+"""Track association (Mahalanobis gate) and Kalman fusion of static objects."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from services.perception.core.detection import Detection
+from services.perception.core.tracker import Tracker, TrackerConfig, measurement_cov
+
+
+def _det(name, pos, cam=(0.0, 0.0, 1.4)):
+    pos = np.asarray(pos, float)
+    ray = pos - np.asarray(cam)
+    r = float(np.linalg.norm(ray))
+    return Detection(name, (0, 0, 10, 10), (5.0, 5.0), 100, float(np.arctan2(ray[1], ray[0])), 0.0,
+                     r, r, r, pos, ray / r, False)
+
+
+def test_fusion_converges_to_truth_and_ids_are_deterministic():
+    rng = np.random.default_rng(5)
+    truth = {"A": np.array([3.9, 0.7, 0.9]), "B": np.array([2.8, 4.9, 0.9])}
+    cfg = TrackerConfig()
+    tr = Tracker(cfg)
+    cams = [np.array([0.5, 2.75, 1.4]) + rng.normal(0, 0.5, 3) * [1, 1, 0] for _ in range(10)]
+    for k, cam in enumerate(cams):
+        dets = []
+        for name, t in truth.items():
+            r = measurement_cov(t - cam, np.linalg.norm(t - cam), cfg)
+            dets.append(_det(name, rng.multivariate_normal(t, r), cam))
+        tr.update(dets, float(k))
+    assert [t.id for t in tr.tracks] == ["A-1", "B-1"]
+    for t in tr.tracks:
+        assert t.detections == 10
+        assert np.linalg.norm(t.position_m - truth[t.class_name]) < 0.1
+        assert np.all(np.linalg.eigvalsh(t.covariance_m2) < 0.01)
+
+
+def test_two_same_class_objects_stay_separate():
+    tr = Tracker()
+    for k in range(5):
+        out = tr.update([_det("A", [3.0, 1.0, 0.9]), _det("A", [3.0, 3.0, 0.9])], float(k))
+        assert [t.id for t in out] == ["A-1", "A-2"]
+    assert len(tr.tracks) == 2
+
+
+def test_far_detection_starts_new_track_and_classes_never_mix():
+    tr = Tracker()
+    tr.update([_det("A", [3.0, 1.0, 0.9])], 0.0)
+    tr.update([_det("A", [4.5, 1.0, 0.9]), _det("B", [3.0, 1.0, 0.9])], 1.0)
+    assert [t.id for t in tr.tracks] == ["A-1", "A-2", "B-1"]
+
+
+def test_non_finite_detection_ignored(caplog):
+    tr = Tracker()
+    out = tr.update([_det("A", [np.nan, 1.0, 0.9]), _det("A", [3.0, 1.0, 0.9])], 0.0)
+    assert out[0] is None and out[1] is not None
+    assert len(tr.tracks) == 1
+    assert "non-finite" in caplog.text
+
+
+def test_close_detection_joins_the_track_and_converging_tracks_merge():
+    tr = Tracker(TrackerConfig(same_object_radius_m=0.3))
+    tr.update([_det("A", [3.0, 1.0, 0.9], cam=(2.0, 1.0, 1.4))], 0.0)
+    # 0.25 m off with a 1 m range: outside the Mahalanobis gate, inside the object radius
+    out = tr.update([_det("A", [3.25, 1.0, 0.9], cam=(2.0, 1.0, 1.4))], 1.0)
+    assert [t.id for t in tr.tracks] == ["A-1"] and out[0].id == "A-1"
+    # a second track 0.5 m away, then both pulled together by detections in between
+    tr.update([_det("A", [3.7, 1.0, 0.9], cam=(2.0, 1.0, 1.4))], 2.0)
+    assert [t.id for t in tr.tracks] == ["A-1", "A-2"]
+    for k in range(6):
+        tr.update([_det("A", [3.3, 1.0, 0.9], cam=(2.0, 1.0, 1.4)),
+                   _det("A", [3.45, 1.0, 0.9], cam=(2.0, 1.0, 1.4))], 3.0 + k)
+    assert [t.id for t in tr.tracks] == ["A-1"]
+    assert tr.tracks[0].detections >= 10
