@@ -45,6 +45,9 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--port", type=int, default=7447, help="hub port on 127.0.0.1 (0: any free)")
     p.add_argument("--timeout-s", type=float, default=1800.0, help="wall-time limit")
     p.add_argument("--quiet", action="store_true", help="do not stream the services' logs")
+    p.add_argument("--lrf-hz", type=float, default=None, help="simulated LRF rate override")
+    p.add_argument("--camera-walking-hz", type=float, default=None,
+                   help="simulated camera rate while walking (0: only when observing)")
     return p.parse_args(argv)
 
 
@@ -76,7 +79,10 @@ def service_argv(name: str, args: argparse.Namespace, out_dir: Path) -> list[str
                 "--metadata", f"eis.mission={json.dumps(mission)}"]
     if name == "robot_io":
         argv = [*common, *mission, "--backend", args.backend, "--clock", args.clock]
-        return argv + (["--seed", str(args.seed)] if args.seed is not None else [])
+        for flag, value in (("--seed", args.seed), ("--lrf-hz", args.lrf_hz),
+                            ("--camera-walking-hz", args.camera_walking_hz)):
+            argv += [flag, str(value)] if value is not None else []
+        return argv
     if name == "planner":
         argv = [*common, *mission, "--loss", args.loss, "--clock", args.clock]
         return argv + (["--t-limit", str(args.t_limit)] if args.t_limit is not None else [])

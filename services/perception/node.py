@@ -53,7 +53,8 @@ class PerceptionHandler:
     outputs: tuple = (schema.CANDIDATES, schema.PERCEPTION_MARKERS)
     requires: tuple = ()
     tf: TfBuffer = field(default_factory=TfBuffer)
-    intrinsics: Intrinsics | None = None
+    intrinsics: Intrinsics | None = None  # of the last frame (or a camera_info without one)
+    infos: dict[int, Intrinsics] = field(default_factory=dict)
     images: dict[int, Any] = field(default_factory=dict)
     depths: dict[int, Any] = field(default_factory=dict)
     verify_windows: list[list[Any]] = field(default_factory=list)  # [start, end] stamps
@@ -73,7 +74,8 @@ class PerceptionHandler:
         if topic is schema.TF:
             self.tf.add_message(msg)
         elif topic is schema.CAMERA_INFO:
-            self.intrinsics = Intrinsics.from_k(np.asarray(msg.k), msg.width, msg.height)
+            self.infos[stamps.to_ns(msg.header.stamp)] = Intrinsics.from_k(
+                np.asarray(msg.k), msg.width, msg.height)
         elif topic is schema.ROBOT_STATUS:
             if msg.state == RUNNING and msg.action == "verify":
                 self.verify_windows.append([stamps.to_ns(msg.header.stamp), None])
@@ -101,8 +103,14 @@ class PerceptionHandler:
                 continue
             if newest_tf < stamp_ns:
                 continue  # its camera pose has not arrived yet
+            if stamp_ns in self.infos:
+                self.intrinsics = self.infos.pop(stamp_ns)
+            elif newest_tf - stamp_ns <= UNPAIRED_WAIT_NS:
+                continue  # its camera_info may still come (a driver may send it less often)
             image, depth = self.images.pop(stamp_ns), self.depths.pop(stamp_ns)
             self.seen_image_ns = max(self.seen_image_ns, stamp_ns)
+            for old in [t for t in self.infos if t < stamp_ns]:
+                del self.infos[old]  # camera_info of frames that never came
             if self._process(stamp_ns, image, depth):
                 outputs += self._publish(self.last_image_ns)
         return outputs

@@ -155,8 +155,10 @@ def status(
     last_sensor_ns: int = 0,
     duration_s: float = 0.0,
     pose: Pose2D | None = None,
+    last_scan_ns: int = 0,
+    last_image_ns: int = 0,
 ) -> Output:
-    """/robot/status for one command."""
+    """/robot/status for one command (with the last scan and image produced so far)."""
     p = pose or Pose2D(math.nan, math.nan, math.nan)
     return Output(
         schema.ROBOT_STATUS,
@@ -168,6 +170,8 @@ def status(
             state=state,
             reason=reason,
             last_sensor_stamp=stamps.from_ns(last_sensor_ns),
+            last_scan_stamp=stamps.from_ns(last_scan_ns),
+            last_image_stamp=stamps.from_ns(last_image_ns),
             duration_s=duration_s,
             pose_x_m=p.x_m,
             pose_y_m=p.y_m,

@@ -153,6 +153,8 @@ class RobotIo:
                     self.last_sensor_ns,
                     duration_s,
                     pose,
+                    self.last_scan_ns,
+                    self.last_image_ns,
                 )
             ]
         )
@@ -272,7 +274,8 @@ def make_backend(args: argparse.Namespace) -> Backend:
     if args.backend == "pybullet":
         from services.robot_io.pybullet_backend import PyBulletBackend
 
-        return PyBulletBackend.from_scenario(args.scenario, seed=args.seed)
+        return PyBulletBackend.from_scenario(args.scenario, seed=args.seed, lrf_hz=args.lrf_hz,
+                                             camera_walking_hz=args.camera_walking_hz)
     from services.robot_io.ros2_backend import Ros2Backend
 
     return Ros2Backend.from_env(args)
@@ -285,6 +288,9 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--seed", type=int, default=None, help="noise seed (default: scenario's)")
     p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
     p.add_argument("--rate", type=float, default=1.0, help="realtime: sim s per wall s")
+    p.add_argument("--lrf-hz", type=float, default=None, help="pybullet: LRF rate override")
+    p.add_argument("--camera-walking-hz", type=float, default=None,
+                   help="pybullet: camera rate while walking (0: only when observing)")
     p.add_argument(
         "--watchdog-s",
         type=float,

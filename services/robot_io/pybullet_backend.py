@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterator
+from dataclasses import replace
 
 import numpy as np
 
@@ -93,9 +94,23 @@ class PyBulletBackend(Backend):
         self._last_t_s = -1.0
 
     @classmethod
-    def from_scenario(cls, name_or_path: str, seed: int | None = None) -> PyBulletBackend:
-        """A backend for a scenario (seed defaults to the scenario's)."""
+    def from_scenario(cls, name_or_path: str, seed: int | None = None, *,
+                      lrf_hz: float | None = None,
+                      camera_walking_hz: float | None = None) -> PyBulletBackend:
+        """A backend for a scenario (seed defaults to the scenario's); the sensor rates can
+        be overridden (e.g. lower rates for small golden recordings)."""
         scenario = load_scenario(name_or_path)
+        sensors = scenario.sensors
+        if lrf_hz is not None:
+            if not (math.isfinite(lrf_hz) and lrf_hz > 0):
+                raise ValueError(f"lrf_hz must be positive, got {lrf_hz}")
+            sensors = replace(sensors, lrf=replace(sensors.lrf, rate_hz=lrf_hz))
+        if camera_walking_hz is not None:
+            if not (math.isfinite(camera_walking_hz) and camera_walking_hz >= 0):
+                raise ValueError(f"camera_walking_hz must be >= 0, got {camera_walking_hz}")
+            sensors = replace(sensors, camera=replace(sensors.camera,
+                                                      rate_walking_hz=camera_walking_hz))
+        scenario = replace(scenario, sensors=sensors)
         return cls(scenario, scenario.seed if seed is None else seed)
 
     # -- time and events ---------------------------------------------------------------

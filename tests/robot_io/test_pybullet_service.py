@@ -37,6 +37,10 @@ def test_move_takes_distance_over_speed(zenoh_hub: str) -> None:
         scans = rio.received["/scan"]
         assert len(scans) >= int(1.5 / V * SCENARIO.sensors.lrf.rate_hz)  # LRF ran while walking
         assert stamps.to_ns(done.last_sensor_stamp) == stamps.to_ns(scans[-1].msg.header.stamp)
+        assert stamps.to_ns(done.last_scan_stamp) == stamps.to_ns(scans[-1].msg.header.stamp)
+        images = rio.received["/camera/image_raw"]
+        assert images and stamps.to_ns(done.last_image_stamp) == stamps.to_ns(
+            images[-1].msg.header.stamp)
 
 
 @pytest.mark.parametrize(

@@ -5,8 +5,9 @@ the map frame, F = I, tiny process noise). The measurement covariance is anisotr
 the viewing ray sigma = a + b r^2 (depth noise grows with range squared, plus the surface ->
 centre push error), across it sigma = c + d r^2 (bearing and blob-centroid error). Detections
 are associated per class by a Mahalanobis gate (chi-square, 3 dof) or, whatever the
-covariances say, when closer than ``same_object_radius_m`` (two boxes of a class cannot be
-closer than their size, and near views bias the surface -> centre push), with an optimal
+covariances say, when horizontally closer than ``same_object_radius_m`` (two boxes of a
+class cannot be closer than their size; near or partial views bias the surface -> centre
+push and the height), with an optimal
 assignment (scipy ``linear_sum_assignment``); an unassociated detection starts a new track
 with the next id of its class (``A-1``, ``A-2``, ...), so ids depend only on the input
 sequence. Same-class tracks that converge within that radius are merged into the older.
@@ -43,7 +44,7 @@ class TrackerConfig:
     process_noise_m2: float = 1e-6  # per update (static object)
     gate_chi2: float = 16.27  # 3 dof, 99.9 %
     gate_max_m: float = 1.0  # never associate farther than this (Euclidean)
-    same_object_radius_m: float = 0.3  # always associate / merge closer than this
+    same_object_radius_m: float = 0.3  # always associate / merge closer (horizontally)
 
 
 def measurement_cov(ray_map: np.ndarray, range_m: float, cfg: TrackerConfig) -> np.ndarray:
@@ -115,11 +116,14 @@ class Tracker:
         dist = float(np.linalg.norm(y))
         if dist > self.cfg.gate_max_m:
             return np.inf
+        dist_xy = float(np.linalg.norm(y[:2]))
         s = tr.kf.P + self.cfg.process_noise_m2 * np.eye(3) + r
         d2 = float(y @ np.linalg.solve(s, y))
         if d2 <= self.cfg.gate_chi2:
             return d2
-        return self.cfg.gate_chi2 + dist if dist <= self.cfg.same_object_radius_m else np.inf
+        if dist_xy <= self.cfg.same_object_radius_m:
+            return self.cfg.gate_chi2 + dist
+        return np.inf
 
     def update(self, detections: list[Detection], stamp_s: float) -> list[Track | None]:
         """Associate one image's detections and fuse them; returns the track of each detection
@@ -167,7 +171,8 @@ class Tracker:
                 for b in self.tracks[i + 1:]:
                     if a.class_name != b.class_name:
                         continue
-                    if np.linalg.norm(a.position_m - b.position_m) > self.cfg.same_object_radius_m:
+                    gap = np.linalg.norm(a.position_m[:2] - b.position_m[:2])
+                    if gap > self.cfg.same_object_radius_m:
                         continue
                     a.kf.update(b.kf.x.copy(), R=b.kf.P.copy())
                     a.detections += b.detections

@@ -1,0 +1,54 @@
+"""`eis replay --check` on the committed golden recordings (recordings/README.md).
+
+A fresh mapper, perception and planner, fed the recorded inputs, reproduce every recorded
+output bit for bit; a changed planner parameter shows up as a readable diff; a corrupt file
+is a clear error.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+GOLDEN = sorted((ROOT / "recordings").glob("paper_fig10_*.mcap"))
+
+
+def replay(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "services.cli", "replay", *args],
+                          capture_output=True, text=True, timeout=300, cwd=ROOT)
+
+
+def test_golden_recordings_exist() -> None:
+    assert {p.stem for p in GOLDEN} == {"paper_fig10_none", "paper_fig10_soft", "paper_fig10_hard"}
+    for path in GOLDEN:
+        assert path.stat().st_size < 12e6, f"{path.name} is too large for the repository"
+
+
+@pytest.mark.parametrize("service", ["mapper", "perception", "planner"])
+@pytest.mark.parametrize("recording", GOLDEN, ids=[p.stem for p in GOLDEN])
+def test_replay_reproduces_the_recording(recording: Path, service: str) -> None:
+    out = replay(str(recording), "--service", service, "--check")
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]
+    assert ": OK in" in out.stdout
+    assert "messages compared" in out.stdout
+
+
+def test_changed_planner_parameter_shows_as_a_diff() -> None:
+    recording = ROOT / "recordings" / "paper_fig10_none.mcap"
+    args = "--scenario paper_fig10 --loss hard --t-limit 20"
+    out = replay(str(recording), "--service", "planner", "--check", "--args", args)
+    assert out.returncode == 1
+    assert "FAILED" in out.stdout and "DIFF /planner/plan[0]" in out.stdout
+    assert "recorded" in out.stdout and "replayed" in out.stdout  # field-level detail
+
+
+def test_corrupt_recording_is_a_clear_error(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"\x89MCAP0\r\n" + b"garbage" * 100)
+    out = replay(str(bad), "--service", "mapper", "--check")
+    assert out.returncode == 2
+    assert "eis replay:" in out.stderr and "Traceback" not in out.stderr
