@@ -83,7 +83,7 @@ def check_against_generator(path: Path, report: dict) -> None:
 
 @pytest.mark.parametrize(
     "duration_s",
-    [pytest.param(2.0, id="2s"), pytest.param(10.0, id="10s", marks=pytest.mark.slow)],
+    [pytest.param(2.0, id="2s"), pytest.param(10.0, id="10s")],
 )
 def test_records_every_message(procs: Procs, tmp_path: Path, duration_s: float) -> None:
     path = tmp_path / "rec.mcap"
