@@ -8,13 +8,16 @@ live bus or from a recording (``eis replay``), and its outputs are a function of
 
 from __future__ import annotations
 
+import argparse
 import logging
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+from services.bus.cli_args import bus_config
+from services.bus.lifecycle import setup_logging, stop_on_signals
 from services.bus.schema import Topic
 from services.bus.zenoh_bus import Bus, BusConfig, Inbox, Received
 
@@ -52,6 +55,37 @@ class Handler(Protocol):
 
 
 TICK_S = 0.1
+
+
+class ReactiveHandler:
+    """Base of handlers that only react to messages: nothing at start, no timers."""
+
+    def start(self) -> Sequence[Output]:
+        return ()
+
+    def tick(self, wall_s: float) -> Sequence[Output]:
+        return ()
+
+
+def service_main(
+    name: str,
+    argv: list[str],
+    build_handler: Callable[[list[str]], Handler],
+    parse_args: Callable[[list[str]], argparse.Namespace],
+) -> int:
+    """``eis service NAME``: build the handler from the flags and run it on the bus.
+
+    A handler that cannot be built (bad scenario, missing model) is one logged line and
+    exit code 1, so the launcher can name the service and its reason.
+    """
+    setup_logging(name)
+    stop = stop_on_signals()
+    try:
+        handler = build_handler(argv)
+    except Exception as exc:
+        logging.getLogger(name).error("cannot start: %s", exc)
+        return 1
+    return run_handler(handler, bus_config(parse_args(argv)), stop)
 
 
 def run_handler(

@@ -25,9 +25,8 @@ from typing import Any
 import numpy as np
 
 from services.bus import codec, schema, stamps
-from services.bus.cli_args import add_bus_args, bus_config
-from services.bus.lifecycle import setup_logging, stop_on_signals
-from services.bus.node_runner import Output, run_handler
+from services.bus.cli_args import add_bus_args
+from services.bus.node_runner import Output, ReactiveHandler, service_main
 from services.bus.tf_buffer import TfBuffer, TfLookupError
 from services.bus.zenoh_bus import Received
 from services.mapper.core.mapper_core import MapperConfig, MapperCore
@@ -42,7 +41,7 @@ TERMINAL_STATES = (2, 3)  # RobotStatus DONE, FAILED
 
 
 @dataclass
-class MapperHandler:
+class MapperHandler(ReactiveHandler):
     """The mapper as a message handler (see the module docstring)."""
 
     core: MapperCore
@@ -57,12 +56,6 @@ class MapperHandler:
     last_scan_ns: int = 0
     scans_since_publish: int = 0
     dropped_no_pose: int = 0
-
-    def start(self) -> Sequence[Output]:
-        return ()
-
-    def tick(self, wall_s: float) -> Sequence[Output]:
-        return ()
 
     def handle(self, received: Received) -> Sequence[Output]:
         """Integrate scans, track poses, publish at action ends."""
@@ -212,11 +205,4 @@ def build_handler(argv: list[str]) -> MapperHandler:
 
 def main(argv: list[str]) -> int:
     """Entry point of ``eis service mapper``."""
-    setup_logging("mapper")
-    stop = stop_on_signals()
-    try:
-        handler = build_handler(argv)
-    except Exception as exc:
-        log.error("cannot start: %s", exc)
-        return 1
-    return run_handler(handler, bus_config(parse_args(argv)), stop)
+    return service_main("mapper", argv, build_handler, parse_args)

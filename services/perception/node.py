@@ -24,9 +24,8 @@ from typing import Any
 import numpy as np
 
 from services.bus import codec, schema, stamps
-from services.bus.cli_args import add_bus_args, bus_config
-from services.bus.lifecycle import setup_logging, stop_on_signals
-from services.bus.node_runner import Output, run_handler
+from services.bus.cli_args import add_bus_args
+from services.bus.node_runner import Output, ReactiveHandler, service_main
 from services.bus.tf_buffer import TfBuffer, TfLookupError
 from services.bus.zenoh_bus import Received
 from services.perception.core.camera import CameraPose, Intrinsics
@@ -43,7 +42,7 @@ COLOURS = {0: (0.0, 1.0, 0.0), 1: (0.0, 0.5, 1.0), 2: (0.5, 0.5, 0.5)}
 
 
 @dataclass
-class PerceptionHandler:
+class PerceptionHandler(ReactiveHandler):
     """Perception as a message handler (see the module docstring)."""
 
     core: PerceptionCore
@@ -62,12 +61,6 @@ class PerceptionHandler:
     seen_image_ns: int = 0
     last_image_ns: int = 0
     frames_dropped: int = 0
-
-    def start(self) -> Sequence[Output]:
-        return ()
-
-    def tick(self, wall_s: float) -> Sequence[Output]:
-        return ()
 
     def handle(self, received: Received) -> Sequence[Output]:
         topic, msg = received.topic, received.msg
@@ -235,11 +228,4 @@ def build_handler(argv: list[str]) -> PerceptionHandler:
 
 def main(argv: list[str]) -> int:
     """Entry point of ``eis service perception``."""
-    setup_logging("perception")
-    stop = stop_on_signals()
-    try:
-        handler = build_handler(argv)
-    except Exception as exc:
-        log.error("cannot start: %s", exc)
-        return 1
-    return run_handler(handler, bus_config(parse_args(argv)), stop)
+    return service_main("perception", argv, build_handler, parse_args)

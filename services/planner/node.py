@@ -15,9 +15,8 @@ from __future__ import annotations
 import argparse
 import logging
 
-from services.bus.cli_args import add_bus_args, bus_config
-from services.bus.lifecycle import setup_logging, stop_on_signals
-from services.bus.node_runner import run_handler
+from services.bus.cli_args import add_bus_args
+from services.bus.node_runner import service_main
 from services.perception.core.appearance import AppearanceModel
 from services.planner.core import ClassPrior, PlannerParams, make_loss
 from services.planner.executive import Executive, Mission
@@ -68,11 +67,4 @@ def build_handler(argv: list[str]) -> Executive:
 
 def main(argv: list[str]) -> int:
     """Entry point of ``eis service planner``."""
-    setup_logging("planner")
-    stop = stop_on_signals()
-    try:
-        handler = build_handler(argv)
-    except Exception as exc:
-        log.error("cannot start: %s", exc)
-        return 1
-    return run_handler(handler, bus_config(parse_args(argv)), stop)
+    return service_main("planner", argv, build_handler, parse_args)
