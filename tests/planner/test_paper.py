@@ -88,3 +88,18 @@ def test_fig7b_groups_and_looser_deadline_observes_more():
         assert all(b >= a for a, b in zip(values, values[1:], strict=False)), values
         assert all(b >= a - 1e-9 for a, b in zip(times, times[1:], strict=False)), times
         assert values[0] < values[-1] and values[-1] == pytest.approx(sum(prep.problem.values))
+
+
+def test_fig7b_looser_loss_observes_more_groups():
+    """Fig. 9: at the same t_limit, hard <= soft <= no deadline in groups observed (and V)."""
+    setup = setup_from_scenario("paper_fig7b")
+    prep = prepare(setup.state, setup.params, loss_l1(), setup.travel_time_fn,
+                   setup.p_recog_by_bin)
+    for t_limit in (20.0, 40.0, 60.0, 80.0, 100.0, 150.0):
+        counts, values = [], []
+        for loss in (loss_l3(t_limit), loss_l2(t_limit, setup.k_limit), loss_l1()):
+            r = exact_dp(dataclasses.replace(prep.problem, loss=loss))
+            counts.append(len(r.sequence))
+            values.append(r.value)
+        assert counts == sorted(counts), (t_limit, counts)
+        assert values == sorted(values), (t_limit, values)
