@@ -15,11 +15,17 @@ from __future__ import annotations
 import argparse
 import math
 import statistics
+import sys
 import time
+from pathlib import Path
 
-import numpy as np
+# run as a script, this folder is sys.path[0] and its sim.py would shadow the sim package
+_HERE = Path(__file__).resolve().parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 
-from services.mapper.core import (
+import numpy as np  # noqa: E402
+
+from services.mapper.core import (  # noqa: E402
     LogOddsGrid,
     MapperConfig,
     MapperCore,
@@ -28,7 +34,7 @@ from services.mapper.core import (
     occupied_precision,
     polygon_mask,
 )
-from services.mapper.core.synthetic import (
+from services.mapper.core.synthetic import (  # noqa: E402
     FIG10_INSIDE_POSES,
     FIG10_OUTSIDE_POSES,
     FIG10_ROOM_M,
