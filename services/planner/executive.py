@@ -10,13 +10,35 @@ with ``/summary``.
 
 Groups become commands: a region -> move to its entry point, observe facing its centroid;
 an object group -> move to the first viewpoint of its verification plan, verify facing the
-members. Unreachable targets and failed actions drop the group (logged, with the reason)
-for the rest of the mission after ``MAX_FAILURES``; a candidate that failed
-``MAX_VERIFY_ATTEMPTS`` verifications is given up (it stays a candidate in the summary).
+members.
 
-Deadline margin: actual action durations are compared with the plan's estimates; under a
-hard deadline (L3) the planner scales its time estimates by the worst ratio seen (>= 1), so
-it keeps planning inside the deadline even when its travel estimates are optimistic.
+Observing a region means mapping it (the paper's t_map is "the time for free space map
+updating"): an entry point lies on the known/unknown boundary, and one observation there may
+reveal only part of the region (e.g. a closet whose doorway faces away from the robot's
+approach). So after each observation the executive looks at the region again: while a region
+of the same id is still unknown, it moves to that region's nearest reachable entry point and
+observes again, without re-planning, as long as (a) the new point is not where it already
+observed (``REVISIT_MIN_M``), (b) at most ``MAX_REGION_OBSERVES`` observations, and (c) the
+time spent on the group plus the next move and observation (estimated as in the plan) stays
+within the group's planned t_obs (t_map + t̂_obj of eq. (3)): the plan budgeted that time
+for this region, so spending it keeps the plan's deadline promise. Then it re-plans.
+Entry points border unknown space, so a path to one may pass closer to a wall the map does
+not show yet than the robot accepts: an entry point whose move failed (the robot refused the
+path) is not used again (nor any within ``REVISIT_MIN_M`` of it); the region is approached
+from its nearest remaining entry point instead.
+
+Unreachable targets and failed actions drop the group (logged, with the reason) for the rest
+of the mission after ``MAX_FAILURES``; a candidate that failed ``MAX_VERIFY_ATTEMPTS``
+verifications is given up (it stays a candidate in the summary).
+
+Deadline margin: actual action durations are compared with their estimates (a move: the
+planner's travel time of the very path sent, path length / v_robot; an observation: t_map;
+a verification: t_verify per head pan); under a hard deadline (L3) the planner scales its time
+estimates by the worst ratio seen (clamped to 1 .. ``MAX_TIME_RATIO``), so it keeps planning
+inside the deadline even when its estimates are optimistic (the robot turns in place at every
+waypoint, which distance / v does not count). Estimating a move by the path actually sent,
+not by the plan's group-to-group t_mov (which ends at the group's nearest entry point, not at
+the viewpoint the robot goes to), makes the ratio measure the motion model only.
 """
 
 from __future__ import annotations
@@ -45,6 +67,9 @@ MAX_FAILURES = 2
 MAX_VERIFY_ATTEMPTS = 4
 LOOK_AROUND_PAN_RAD = (-0.6, 0.0, 0.6)
 OBSERVE_PAN_RAD = (-0.7, 0.0, 0.7)
+MAX_REGION_OBSERVES = 3
+REVISIT_MIN_M = 0.2
+MAX_TIME_RATIO = 2.0
 HEARTBEAT_S = 0.2
 WAIT_WARN_S = 10.0
 
@@ -74,6 +99,18 @@ class Step:
 
 
 @dataclass
+class RegionObservation:
+    """The region group being observed: its budget (planned t_obs) and where it was seen."""
+
+    group_id: str
+    region_id: str
+    budget_s: float
+    start_s: float = math.nan
+    points: list[tuple[float, float]] = field(default_factory=list)
+    just_observed: bool = False
+
+
+@dataclass
 class Executive:
     """See the module docstring."""
 
@@ -100,6 +137,8 @@ class Executive:
     excluded: set[str] = field(default_factory=set)
     verify_attempts: Counter = field(default_factory=Counter)
     time_ratio: float = 1.0
+    region_obs: RegionObservation | None = None
+    refused_entries: list[tuple[float, float]] = field(default_factory=list)
     finishing: str = ""
     finished: bool = False
     _last_beat_s: float = 0.0
@@ -168,7 +207,14 @@ class Executive:
         if msg.state == DONE and math.isfinite(step.estimate_s) and step.estimate_s > 1.0:
             ratio = float(msg.duration_s) / step.estimate_s
             if self.mission.hard_deadline:
-                self.time_ratio = min(2.0, max(self.time_ratio, ratio))
+                self.time_ratio = min(MAX_TIME_RATIO, max(self.time_ratio, ratio))
+        ro = self.region_obs
+        if ro is not None and step.action == "observe" and step.group_id == ro.group_id \
+                and msg.state == DONE:
+            if math.isnan(ro.start_s):
+                ro.start_s = self._elapsed_s() - float(msg.duration_s)
+            ro.points.append(self.robot_xy)
+            ro.just_observed = True
         self.steps_done.append({
             "command_id": int(msg.command_id), "action": step.action, "group": step.group_id,
             "target_m": list(step.target_xy) if step.target_xy else list(self.robot_xy),
@@ -180,6 +226,8 @@ class Executive:
     def _failed(self, step: Step, reason: str) -> None:
         log.warning("%s for %s failed: %s", step.action, step.group_id or "-", reason)
         self.queue.clear()
+        if step.action == "move" and step.group_id.startswith("region:") and step.target_xy:
+            self.refused_entries.append(step.target_xy)
         if step.group_id and step.group_id not in ("initial", "home"):
             self.failures[step.group_id] += 1
             if self.failures[step.group_id] >= MAX_FAILURES:
@@ -200,7 +248,73 @@ class Executive:
             return self._finish()
         if self.queue:
             return self._send(self.queue.pop(0))
+        follow_up = self._continue_region()
+        if follow_up:
+            self.queue = follow_up[1:]
+            return self._send(follow_up[0])
         return self._plan()
+
+    # -- observing a region until it is mapped ------------------------------------------
+    def _scale(self) -> float:
+        return self.time_ratio if self.mission.hard_deadline else 1.0
+
+    def _travel_s(self, target: tuple[float, float]) -> float:
+        """The planner's travel time from the robot to ``target`` (unscaled; inf if none)."""
+        fn = self.world.travel_time_fn(self.mission.params.v_robot_m_s)
+        t = np.asarray(fn(np.asarray([self.robot_xy], float), np.asarray([target], float)))
+        return float(t.reshape(-1)[0]) if t.size else math.inf
+
+    def _nearest_entry(self, entries: Sequence[Sequence[float]]
+                       ) -> tuple[tuple[float, float], float] | None:
+        """The reachable entry point nearest in travel time, skipping refused ones."""
+        pts = [(float(e[0]), float(e[1])) for e in entries
+               if not any(math.dist(e, r) < REVISIT_MIN_M for r in self.refused_entries)]
+        if not pts:
+            return None
+        fn = self.world.travel_time_fn(self.mission.params.v_robot_m_s)
+        tt = np.asarray(fn(np.asarray([self.robot_xy], float), np.asarray(pts, float)),
+                        float).reshape(-1)
+        if tt.size != len(pts) or not np.any(np.isfinite(tt)):
+            return None
+        i = int(np.argmin(np.where(np.isfinite(tt), tt, np.inf)))
+        return pts[i], float(tt[i])
+
+    def _continue_region(self) -> list[Step]:
+        """Another move + observation of the region being observed (module docstring)."""
+        ro = self.region_obs
+        if ro is None or not ro.just_observed:
+            return []
+        ro.just_observed = False
+        region = next((r for r in (self.world.regions.regions if self.world.regions else [])
+                       if f"R{r.id}" == ro.region_id), None)
+        if region is None or not region.entry_points:
+            log.info("%s mapped after %d observation(s)", ro.group_id, len(ro.points))
+            return []
+        if len(ro.points) >= MAX_REGION_OBSERVES:
+            return []
+        entry = self._nearest_entry([(float(p.x), float(p.y)) for p in region.entry_points])
+        if entry is None:
+            return []
+        target, travel_s = entry
+        if min(math.dist(target, p) for p in ro.points) < REVISIT_MIN_M:
+            return []
+        spent = self._elapsed_s() - ro.start_s
+        next_s = (travel_s + self.mission.params.t_map_s) * self._scale()
+        if not spent + next_s <= ro.budget_s:
+            log.info("%s: %.1f m2 still unknown, but %.1f s spent + %.1f s next > planned "
+                     "t_obs %.1f s: re-planning", ro.group_id, float(region.area_m2), spent,
+                     next_s, ro.budget_s)
+            return []
+        move = self._move_step(target, ro.group_id, travel_s)
+        if move is None:
+            return []
+        centroid = (float(region.centroid.x), float(region.centroid.y))
+        log.info("%s: %.1f m2 still unknown: observing again from %s", ro.group_id,
+                 float(region.area_m2), np.round(target, 2).tolist())
+        observe = Step("observe", {"yaw_rad": bearing(target, centroid),
+                                   "pan_rad": list(OBSERVE_PAN_RAD)},
+                       self.mission.params.t_map_s, ro.group_id, target)
+        return ([move] if move.fields["path_x_m"] else []) + [observe]
 
     # -- planning ------------------------------------------------------------------------
     def _elapsed_s(self) -> float:
@@ -208,8 +322,9 @@ class Executive:
 
     def _plan(self) -> Sequence[Output]:
         self.cycle += 1
+        self.region_obs = None
         m = self.mission
-        scale = self.time_ratio if m.hard_deadline else 1.0
+        scale = self._scale()
         params = replace(m.params, t_verify_s=m.params.t_verify_s * scale,
                          t_map_s=m.params.t_map_s * scale)
         elapsed = self._elapsed_s() + m.planning_charge_s
@@ -233,13 +348,23 @@ class Executive:
             return []
         target = (float(action.target_m[0]), float(action.target_m[1]))
         group = next((g for g in plan.groups if g.id == action.group_id), None)
-        move = self._move_step(target, action.group_id, plan.steps[0].t_mov_s)
+        if action.kind == "observe_region" and group is not None and any(
+                math.dist(target, r) < REVISIT_MIN_M for r in self.refused_entries):
+            entry = self._nearest_entry(group.entry_points_m)
+            if entry is None:
+                self._exclude(action.group_id, "the robot refused the way to every entry point")
+                return self._replan_now()
+            target = entry[0]
+        move = self._move_step(target, action.group_id, self._travel_s(target))
         if move is None:
             self._exclude(action.group_id, f"no path to {np.round(target, 2).tolist()}")
             return self._replan_now()
         steps = [move] if move.fields["path_x_m"] else []
         if action.kind == "observe_region":
             centroid = self.world.region_centroid(group.members[0] if group else "")
+            if group is not None:
+                self.region_obs = RegionObservation(action.group_id, group.members[0],
+                                                    float(group.t_obs_s))
             yaw = bearing(target, centroid) if centroid else math.nan
             steps.append(Step("observe", {"yaw_rad": yaw, "pan_rad": list(OBSERVE_PAN_RAD)},
                               self.mission.params.t_map_s, action.group_id, target))

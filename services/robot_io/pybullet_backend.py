@@ -42,7 +42,8 @@ from sim.scenario import Scenario, load_scenario
 from sim.sensors import CAMERA_FORWARD_M
 from sim.world import World
 
-CAPTURE_S = 1.0  # dwell to take a scan and an image while observing
+CAPTURE_S = 0.5  # dwell to take a scan and an image while observing (5 LRF scans at 10 Hz;
+# 0.5 s keeps look-around and observe short: paper_fig10 plans with t_map = one observe)
 MAX_PAN_RAD = math.pi
 
 

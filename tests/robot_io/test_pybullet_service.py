@@ -132,9 +132,10 @@ def test_realtime_clock_follows_wall_time(zenoh_hub: str) -> None:
     args = ("--scenario", "paper_fig10", "--clock", "realtime", "--rate", "4")
     with RobotIoUnderTest(zenoh_hub, *args) as rio:
         t0 = time.monotonic()
-        done = rio.wait_done(rio.command("move", path_x_m=[START[0] + 1.0], path_y_m=[START[1]]))
+        done = rio.wait_done(rio.command("move", path_x_m=[START[0] + 3.0], path_y_m=[START[1]]))
         wall_s = time.monotonic() - t0
-        assert done.state == 2 and done.duration_s == pytest.approx(1.0 / V)
-        assert wall_s >= 0.9 * done.duration_s / 4  # paced: not faster than 4x real time
+        assert done.state == 2 and done.duration_s == pytest.approx(3.0 / V)
+        # paced: not faster than 4x real time (less the idle catch-up of a few tenths of s)
+        assert wall_s >= done.duration_s / 4 - 0.5
         clocks = [stamps.to_ns(r.msg.clock) for r in rio.received["/clock"]]
-        assert clocks == sorted(clocks) and clocks[-1] >= stamps.seconds_to_ns(1.0 / V)
+        assert clocks == sorted(clocks) and clocks[-1] >= stamps.seconds_to_ns(3.0 / V)
