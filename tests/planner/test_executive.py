@@ -53,7 +53,7 @@ def point(x: float, y: float, z: float = 0.0):
 
 def regions(t_ns: int, entries=((6.5, 3.8),), area_m2: float = 6.7):
     region = codec.make("eis_msgs/msg/Region", id=1, area_m2=area_m2, centroid=point(5.5, 4.4),
-                        entry_points=[point(*e) for e in entries])
+                        entry_points=[point(*e) for e in entries or ()])
     return rx(schema.REGIONS, codec.make(
         schema.REGIONS.type, last_scan_stamp=stamps.from_ns(t_ns), unknown_area_m2=area_m2,
         regions=[region] if entries is not None else []))
@@ -173,3 +173,67 @@ def test_heartbeats_while_acting_and_summary_at_home(grid_msg) -> None:
     assert sorted(c["class"] for c in doc["candidates"]) == ["B", "C"]
     assert doc["plans"] and math.isclose(doc["total_time_s"], 0.0)
     assert ex.finished and not ex.handle(status(9, 2, 6 * S, START))
+
+
+ALL_VERIFIED = {"states": {"A-1": 1, "C-1": 1, "B-1": 1}}
+
+
+def _to_region_observation(ex, grid_msg, entries):
+    """Run the executive until it has observed the region once; returns the next time."""
+    ex.start()
+    ex.handle(status(1, 2, 5 * S, START))
+    outs = consistent(ex, grid_msg, 5 * S, regions={"entries": entries},
+                      candidates=ALL_VERIFIED)
+    move = commands(outs)[0]
+    assert move.action == "move" and ex.in_flight.group_id.startswith("region:")
+    at = (move.path_x_m[-1], move.path_y_m[-1])
+    outs = list(ex.handle(status(ex.in_flight_id, 2, 6 * S, at)))
+    outs += consistent(ex, grid_msg, 6 * S, regions={"entries": entries},
+                       candidates=ALL_VERIFIED)
+    observe = commands(outs)[0]
+    assert observe.action == "observe"
+    return at
+
+
+def test_a_region_is_observed_again_until_mapped(grid_msg) -> None:
+    ex = build_handler(["--scenario", "paper_fig10", "--loss", "none"])
+    first_entry = (6.5, 3.0)
+    at = _to_region_observation(ex, grid_msg, (first_entry,))
+    assert math.dist(at, first_entry) < 0.1
+    plans_before = len(ex.plans)
+    # still unknown, now seen from another entry point: look again, without re-planning
+    outs = list(ex.handle(status(ex.in_flight_id, 2, 7 * S, at)))
+    outs += consistent(ex, grid_msg, 7 * S, regions={"entries": ((6.5, 4.0),), "area_m2": 3.0},
+                       candidates=ALL_VERIFIED)
+    assert len(ex.plans) == plans_before
+    follow = commands(outs)[0]
+    assert follow.action == "move" and math.dist(
+        (follow.path_x_m[-1], follow.path_y_m[-1]), (6.5, 4.0)) < 0.1
+    assert [s.action for s in ex.queue] == ["observe"]
+    # once the region is gone from the map, the executive plans again (and goes home)
+    at2 = (follow.path_x_m[-1], follow.path_y_m[-1])
+    ex.handle(status(ex.in_flight_id, 2, 8 * S, at2))
+    consistent(ex, grid_msg, 8 * S, regions={"entries": ((6.5, 4.0),), "area_m2": 3.0},
+               candidates=ALL_VERIFIED)
+    outs = list(ex.handle(status(ex.in_flight_id, 2, 9 * S, at2)))
+    outs += consistent(ex, grid_msg, 9 * S, regions={"entries": None},
+                       candidates=ALL_VERIFIED)
+    assert len(ex.plans) == plans_before + 1
+    assert [c.action for c in commands(outs)] == ["move"] and ex.finishing
+
+
+def test_a_refused_entry_point_is_not_used_again(grid_msg) -> None:
+    ex = build_handler(["--scenario", "paper_fig10", "--loss", "none"])
+    entries = ((6.5, 3.0), (6.6, 4.2))
+    ex.start()
+    ex.handle(status(1, 2, 5 * S, START))
+    outs = consistent(ex, grid_msg, 5 * S, regions={"entries": entries}, candidates=ALL_VERIFIED)
+    first = commands(outs)[0]
+    first_target = (first.path_x_m[-1], first.path_y_m[-1])
+    outs = list(ex.handle(status(ex.in_flight_id, 3, 6 * S, START, reason="refused")))
+    outs += consistent(ex, grid_msg, 6 * S, regions={"entries": entries},
+                       candidates=ALL_VERIFIED)
+    second = commands(outs)[0]
+    assert second.action == "move"
+    second_target = (second.path_x_m[-1], second.path_y_m[-1])
+    assert math.dist(first_target, second_target) > 0.5  # the other entry point
