@@ -52,3 +52,28 @@ def test_corrupt_recording_is_a_clear_error(tmp_path: Path) -> None:
     out = replay(str(bad), "--service", "mapper", "--check")
     assert out.returncode == 2
     assert "eis replay:" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_playback_onto_the_bus(zenoh_hub: str) -> None:
+    """`eis replay FILE --rate X --topics ... --clock` publishes like `ros2 bag play`."""
+    from collections import defaultdict
+
+    from services.bus import schema
+    from services.bus.mcap_io import read_recording
+    from services.bus.zenoh_bus import Bus, BusConfig
+
+    recording = ROOT / "recordings" / "paper_fig10_hard.mcap"
+    want = [r.payload for r in read_recording(recording, ["/robot/status"])]
+    got: dict[str, list[bytes]] = defaultdict(list)
+    with Bus(BusConfig(connect=(zenoh_hub,)), "playback-test") as bus:
+        for topic in (schema.ROBOT_STATUS, schema.SCAN, schema.CLOCK):
+            bus.subscribe(topic, lambda r: got[r.topic.name].append(r.payload))
+        out = subprocess.run(
+            [sys.executable, "-m", "services.cli", "replay", str(recording), "--rate", "20",
+             "--topics", "/robot/status", "--clock", "--connect", zenoh_hub],
+            capture_output=True, text=True, timeout=120, cwd=ROOT,
+        )
+        assert out.returncode == 0, out.stderr[-2000:]
+    assert got["/robot/status"] == want  # every status, in order, bit for bit
+    assert not got["/scan"]  # filtered out
+    assert len(got["/clock"]) == len(want)  # a /clock before each played message
