@@ -23,8 +23,21 @@ ROOT = Path(__file__).resolve().parents[1]
 PAPER_S = {"none": 150.0, "soft": 102.0, "hard": 67.0}
 
 
+def mission_wall_s(recording: Path) -> float:
+    """Wall time of the mission itself: first message to /summary, by the recorder's clock."""
+    sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).parent]
+    from services.bus.mcap_io import read_recording
+
+    first = last = None
+    for rec in read_recording(recording):
+        first = rec.log_time_ns if first is None else first
+        if rec.topic.name == "/summary":
+            last = rec.log_time_ns
+    return (last - first) / 1e9 if first is not None and last is not None else float("nan")
+
+
 def run_mission(loss: str, out: Path) -> tuple[float, float, dict]:
-    """(wall s, sim s, summary) of one `eis up` run."""
+    """(wall s, sim s, summary) of one `eis up` run (start-up and shutdown included)."""
     cmd = [sys.executable, "-m", "services.cli", "up", "--port", "0", "--quiet", "--loss", loss,
            "--t-limit", "60", "--clock", "lockstep", "--out", str(out)]
     t0 = time.perf_counter()
@@ -47,15 +60,20 @@ def main(argv: list[str]) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--losses", nargs="+", default=list(PAPER_S), choices=list(PAPER_S))
     args = p.parse_args(argv)
-    print("loss   paper_s   sim_s   wall_s   sim/wall   verified   candidates   unknown_m2")
+    print("wall_s: the whole `eis up` (process start-up, mission, shutdown, summary files);")
+    print("mission_s: the mission itself (first message to /summary in the recording)")
+    print("loss   paper_s   sim_s   wall_s  sim/wall   mission_s  sim/mission   verified   "
+          "candidates   unknown_m2")
     with tempfile.TemporaryDirectory() as tmp:
         for loss in args.losses:
             out = Path(tmp) / loss
             wall, sim, summary = run_mission(loss, out)
             verified = ",".join(sorted(c["class"] for c in summary["verified"])) or "-"
             cands = ",".join(sorted(c["class"] for c in summary["candidates"])) or "-"
-            print(f"{loss:6s} {PAPER_S[loss]:7.0f} {sim:7.1f} {wall:8.1f} {sim / wall:9.1f}x"
-                  f"   {verified:8s}   {cands:10s}   {summary['unknown_area_m2']:.2f}")
+            mission = mission_wall_s(out / "recording.mcap")
+            print(f"{loss:6s} {PAPER_S[loss]:7.0f} {sim:7.1f} {wall:8.1f} {sim / wall:8.1f}x"
+                  f" {mission:10.1f} {sim / mission:11.1f}x   {verified:8s}   {cands:10s}   "
+                  f"{summary['unknown_area_m2']:.2f}")
     print("\nreplay --check of the golden recordings (wall s, includes process start-up)")
     print("recording                 mapper  perception  planner   size_MB")
     for rec in sorted((ROOT / "recordings").glob("paper_fig10_*.mcap")):

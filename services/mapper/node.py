@@ -3,8 +3,9 @@
 Inputs: ``/scan`` (sensor_msgs/LaserScan), ``/tf`` (map -> odom -> base_link -> laser),
 ``/robot/status`` (an action's end: publish what has been integrated up to its stamp).
 Outputs: ``/map`` (nav_msgs/OccupancyGrid; header stamp = last integrated scan,
-``info.map_load_time`` = every observation up to it processed) and ``/mapper/regions``
-(eis_msgs/RegionArray; ``last_scan_stamp`` = the same processed-up-to stamp).
+``info.map_load_time`` = every observation up to it processed; also every 10 scans while
+moving) and ``/mapper/regions`` (eis_msgs/RegionArray at each action's end;
+``last_scan_stamp`` = the same processed-up-to stamp).
 
 Prior knowledge: the room outline and the robot radius from the scenario. Each scan's pose is
 the laser's pose on /tf at the scan's stamp (interpolated); a scan whose stamp /tf does not
@@ -107,7 +108,7 @@ class MapperHandler(ReactiveHandler):
                 continue
             self._integrate(scan, pose, stamp_ns)
             if self.scans_since_publish >= PUBLISH_EVERY_SCANS:
-                outputs += self._publish(self.last_scan_ns)
+                outputs += self._publish(self.last_scan_ns, with_regions=False)
         self.pending = keep
         return outputs
 
@@ -134,8 +135,13 @@ class MapperHandler(ReactiveHandler):
         except TfLookupError:
             return (math.nan, math.nan)
 
-    def _publish(self, upto_ns: int) -> list[Output]:
-        """/map and /mapper/regions as of now, acknowledging everything up to ``upto_ns``."""
+    def _publish(self, upto_ns: int, with_regions: bool = True) -> list[Output]:
+        """/map (and /mapper/regions) as of now, acknowledging everything up to ``upto_ns``.
+
+        The live map while moving goes without regions: the planner reads regions only at
+        an action's end, and finding them (connected components, reachability, entry points)
+        costs ~20 ms, twenty times a scan's integration.
+        """
         self.scans_since_publish = 0
         occ = self.core.occupancy_map()
         g = occ.geometry
@@ -157,6 +163,8 @@ class MapperHandler(ReactiveHandler):
             info=info,
             data=np.asarray(occ.data, dtype=np.int8).ravel(),
         )
+        if not with_regions:
+            return [Output(schema.MAP, grid)]
         robot_xy = self._robot_xy(upto_ns)
         regions_msgs: list[Any] = []
         if all(math.isfinite(v) for v in robot_xy):
