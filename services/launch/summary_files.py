@@ -76,24 +76,12 @@ def draw_summary(document: dict[str, Any], grid_msg: Any | None, png: Path) -> N
     if len(path):
         ax.plot(path[:, 0], path[:, 1], "-", color="red", lw=1.5, label="robot path")
         ax.plot(*path[-1], "o", ms=12, mfc="none", mec="red", mew=2)
-    for cand in document.get("candidates", []):
-        ax.plot(*cand["position_m"][:2], "o", ms=14, mfc="none", mec="lime", mew=2.5)
-        ax.annotate(
-            cand.get("class", "?"),
-            cand["position_m"][:2],
-            color="lime",
-            xytext=(8, 8),
-            textcoords="offset points",
-        )
-    for obj in document.get("verified", []):
-        ax.plot(*obj["position_m"][:2], "o", ms=14, mfc="none", mec="deepskyblue", mew=2.5)
-        ax.annotate(
-            obj.get("class", "?"),
-            obj["position_m"][:2],
-            color="deepskyblue",
-            xytext=(8, 8),
-            textcoords="offset points",
-        )
+    for key, colour in (("candidates", "lime"), ("verified", "deepskyblue")):
+        for entry in document.get(key, []):
+            xy = entry["position_m"][:2]
+            ax.plot(*xy, "o", ms=14, mfc="none", mec=colour, mew=2.5)
+            ax.annotate(entry.get("class", "?"), xy, color=colour, xytext=(8, 8),
+                        textcoords="offset points")
     observations = [s for s in document.get("steps", [])
                     if s.get("action") in ("look_around", "observe", "verify")
                     and s.get("state") == "done"]
