@@ -135,12 +135,7 @@ def bench_sim() -> None:
                                 robot.lrf.angle_increment_rad, lrf.range_min_m, lrf.range_max_m,
                                 angle_max_rad=robot.lrf.angle_max_rad)
         gt = world.ground_truth_occupancy(core.geometry.resolution_m)
-    xs, ys = core.geometry.centre_grids()
-    j = np.floor((xs - gt.origin_m[0]) / gt.resolution_m + 1e-6).astype(int)
-    i = np.floor((ys - gt.origin_m[1]) / gt.resolution_m + 1e-6).astype(int)
-    ok = (i >= 0) & (i < gt.data.shape[0]) & (j >= 0) & (j < gt.data.shape[1])
-    vals = np.full(core.geometry.shape, -1, dtype=np.int16)
-    vals[ok] = gt.data[i[ok], j[ok]]
+    vals = gt.values_at(*core.geometry.centre_grids())
     m = core.occupancy_map()
     iou = free_space_iou(m, vals == OCC_FREE, core.room_mask)
     prec = occupied_precision(m, vals == OCC_OCCUPIED, core.room_mask)

@@ -87,6 +87,17 @@ class OccupancyGrid:
         i = int(np.floor((xy_m[1] - self.origin_m[1]) / self.resolution_m))
         return i, j
 
+    def values_at(self, xs_m: np.ndarray, ys_m: np.ndarray) -> np.ndarray:
+        """Cell values at map points (``OCC_OUTSIDE`` off the grid): resamples the truth
+        onto another grid given that grid's cell centres."""
+        j = np.floor((np.asarray(xs_m) - self.origin_m[0]) / self.resolution_m + 1e-6)
+        i = np.floor((np.asarray(ys_m) - self.origin_m[1]) / self.resolution_m + 1e-6)
+        i, j = i.astype(int), j.astype(int)
+        ok = (i >= 0) & (i < self.data.shape[0]) & (j >= 0) & (j < self.data.shape[1])
+        vals = np.full(np.shape(xs_m), OCC_OUTSIDE, dtype=np.int16)
+        vals[ok] = self.data[i[ok], j[ok]]
+        return vals
+
     def centres_m(self) -> tuple[np.ndarray, np.ndarray]:
         """Arrays (X, Y) of cell-centre coordinates, each shaped like ``data``."""
         rows, cols = self.data.shape

@@ -51,12 +51,7 @@ def _map_from(sim, poses):
 def _truth_on(core, world):
     """The simulator's ground truth resampled onto the mapper's grid (cell centres align)."""
     gt = world.ground_truth_occupancy(core.geometry.resolution_m)
-    xs, ys = core.geometry.centre_grids()
-    j = np.floor((xs - gt.origin_m[0]) / gt.resolution_m + 1e-6).astype(int)
-    i = np.floor((ys - gt.origin_m[1]) / gt.resolution_m + 1e-6).astype(int)
-    ok = (i >= 0) & (i < gt.data.shape[0]) & (j >= 0) & (j < gt.data.shape[1])
-    vals = np.full(core.geometry.shape, -1, dtype=np.int16)
-    vals[ok] = gt.data[i[ok], j[ok]]
+    vals = gt.values_at(*core.geometry.centre_grids())
     return vals == sim_world.OCC_FREE, vals == sim_world.OCC_OCCUPIED
 
 
