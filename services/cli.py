@@ -20,6 +20,8 @@ COMMANDS: dict[str, str] = {
     "replay": "services.replay.main",
     "plan": "services.planner.offline",
     "calibrate": "services.perception.calibrate",
+    "scenario": "services.scenario_cli",
+    "bench": "services.bench.main",
 }
 
 # `eis service NAME` -> the node module of that service
@@ -36,6 +38,8 @@ commands:
   replay      feed a recording to a service and diff its outputs, or play it onto the bus
   plan        offline order planning on a scenario's known state (paper Table II)
   calibrate   build the perception appearance models from the simulator
+  scenario    write a generated room as a scenario file, list or show scenarios
+  bench       run many rooms against the oracle and greedy baselines (eis bench rooms)
 
 'eis COMMAND --help' explains each one.
 """

@@ -6,7 +6,8 @@ Modules (import what you need; nothing heavy happens on ``import sim``):
   references).
 - :mod:`sim.scenario`: ``load_scenario(name_or_path) -> Scenario`` (format:
   ``sim/scenarios/README.md``).
-- :mod:`sim.random_room`: ``random_scenario(rng) -> Scenario`` for benchmarks.
+- :mod:`sim.random_room`: ``generate_room(seed) -> Scenario`` (and ``random_scenario(rng)``):
+  generated rooms for benchmarks; :mod:`sim.scenario_io`: ``write_scenario(s, path)``.
 - :mod:`sim.world`: ``World(scenario)``, a DIRECT client with the room built, plus ground truth.
 - :mod:`sim.robot`: ``SimRobot(world, rng)``: plan_check, step_along, rotate_to, wait, scan,
   render, camera_info, and its ``SimClock``.
