@@ -30,6 +30,7 @@ from services.launch.summary_files import write_summary_files
 log = logging.getLogger("up")
 
 LOSSES = ("none", "soft", "hard")
+PLANNERS = ("eis", "greedy")
 
 
 def parse_args(argv: list[str]) -> argparse.Namespace:
@@ -39,6 +40,8 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--loss", choices=LOSSES, default="none", help="deadline loss L1/L2/L3")
     p.add_argument("--t-limit", type=float, default=None, help="deadline t_limit in s")
     p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
+    p.add_argument("--planner", choices=PLANNERS, default="eis",
+                   help="eis: the paper's planner; greedy: nearest candidate/frontier baseline")
     p.add_argument("--backend", choices=("pybullet", "ros2"), default="pybullet")
     p.add_argument("--seed", type=int, default=None, help="seed (default: the scenario's)")
     p.add_argument("--out", type=Path, default=None, help="output folder")
@@ -84,7 +87,8 @@ def service_argv(name: str, args: argparse.Namespace, out_dir: Path) -> list[str
             argv += [flag, str(value)] if value is not None else []
         return argv
     if name == "planner":
-        argv = [*common, *mission, "--loss", args.loss, "--clock", args.clock]
+        argv = [*common, *mission, "--loss", args.loss, "--clock", args.clock,
+                "--planner", args.planner]
         return argv + (["--t-limit", str(args.t_limit)] if args.t_limit is not None else [])
     return [*common, *mission]
 

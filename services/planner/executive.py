@@ -246,6 +246,10 @@ class Executive:
         self.wait_upto_ns = None
         if self.finishing:
             return self._finish()
+        return self._decide()
+
+    def _decide(self) -> Sequence[Output]:
+        """The next command on a consistent state: the group's next step, or a new plan."""
         if self.queue:
             return self._send(self.queue.pop(0))
         follow_up = self._continue_region()

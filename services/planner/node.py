@@ -8,6 +8,8 @@ cycle's ordered groups with V, t, L, U), ``/planner/markers``, ``/summary`` (at 
 Prior knowledge and the parameters the paper leaves out come from the scenario's ``[prior]``
 and ``[planner]`` sections; ``--loss`` picks L1 (none), L2 (soft) or L3 (hard) and
 ``--t-limit`` / ``--k-limit`` override the scenario's deadline. See ``executive.py``.
+``--planner greedy`` runs the greedy baseline instead (nearest candidate, else nearest
+frontier, home when only the way home fits; ``greedy.py``) through the same protocol.
 """
 
 from __future__ import annotations
@@ -19,12 +21,15 @@ from services.bus.cli_args import add_bus_args
 from services.bus.node_runner import service_main
 from services.perception.core.appearance import AppearanceModel
 from services.planner.core import ClassPrior, PlannerParams, make_loss
+from services.planner.core.frontiers import FrontierParams
 from services.planner.executive import Executive, Mission
+from services.planner.greedy import GreedyExecutive
 from services.planner.world_model import WorldModel
 
 log = logging.getLogger("planner")
 
 LOCKSTEP_PLANNING_CHARGE_S = 0.5
+PLANNERS = ("eis", "greedy")
 
 
 def parse_args(argv: list[str]) -> argparse.Namespace:
@@ -34,6 +39,8 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--t-limit", type=float, default=None, help="deadline t_limit in s")
     p.add_argument("--k-limit", type=float, default=None, help="soft-deadline k_limit")
     p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
+    p.add_argument("--planner", choices=PLANNERS, default="eis",
+                   help="eis: the paper's planner; greedy: nearest candidate / frontier baseline")
     p.add_argument("--planning-charge-s", type=float, default=None,
                    help=f"sim s charged per planning cycle (lockstep default "
                         f"{LOCKSTEP_PLANNING_CHARGE_S}; realtime: 0, planning takes real time)")
@@ -62,6 +69,13 @@ def build_handler(argv: list[str]) -> Executive:
                       hard_deadline=args.loss.lower() in ("hard", "l3"))
     world = WorldModel(sc.robot.radius_m, sc.sensors.camera.height_m, classes,
                        AppearanceModel.load())
+    if args.planner == "greedy":
+        # explore_lite-style: a frontier at least one robot diameter long; an observed or
+        # refused goal blacklists the frontier cells within that distance
+        diameter_m = 2.0 * sc.robot.radius_m
+        fp = FrontierParams(min_size_m=diameter_m, blacklist_radius_m=diameter_m)
+        outline = tuple((float(x), float(y)) for x, y in sc.room.outline_m)
+        return GreedyExecutive(mission, world, room_outline_m=outline, frontier_params=fp)
     return Executive(mission, world)
 
 
