@@ -1,0 +1,177 @@
+"""One mission of a sweep: an ``eis up`` subprocess on one room, scored into one CSV row.
+
+The subprocess (``python -m services.cli up ... --clock lockstep --port 0 --quiet``) runs
+every service over Zenoh and records to MCAP in the run's folder; its output goes to
+``bench.log`` there. A run that exits non-zero, writes no summary.json, or outlives its
+wall-time budget (its process group and every descendant are then killed) is still a row,
+with status ``crashed`` or ``timeout`` and the reason in ``error``.
+Wall time is measured here only (``wall_s``, ``sim_per_wall``), never used in scoring.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from services.bench import metrics
+from sim.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[2]
+KILL_GRACE_S = 15.0
+_LIVE: set[subprocess.Popen[bytes]] = set()
+_LIVE_LOCK = threading.Lock()
+
+
+@dataclass(frozen=True)
+class Job:
+    """One (room, planner, loss) mission."""
+
+    room: str
+    seed: int
+    planner: str
+    loss: str
+    t_limit_s: float
+    scenario_path: str
+    out_dir: str
+    timeout_s: float
+
+    @property
+    def key(self) -> str:
+        """The run's folder name: ``<room>_<planner>_<loss>``."""
+        return f"{self.room}_{self.planner}_{self.loss}"
+
+
+def mission_argv(job: Job) -> list[str]:
+    """The ``eis up`` command line of a job."""
+    argv = [sys.executable, "-m", "services.cli", "up", "--scenario", job.scenario_path,
+            "--loss", job.loss, "--t-limit", str(job.t_limit_s), "--planner", job.planner]
+    return argv + ["--clock", "lockstep", "--port", "0", "--quiet", "--out", job.out_dir]
+
+
+def _stat(pid: int | str) -> tuple[int, int] | None:
+    """(parent pid, start time in clock ticks) of a live process, from /proc."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return int(fields[1]), int(fields[19])
+
+
+def _descendants(pid: int) -> list[tuple[int, int]]:
+    """(pid, start ticks) of every live descendant of pid (Linux /proc)."""
+    children: dict[int, list[tuple[int, int]]] = {}
+    for entry in Path("/proc").glob("[0-9]*"):
+        st = _stat(entry.name)
+        if st is not None:
+            children.setdefault(st[0], []).append((int(entry.name), st[1]))
+    out, todo = [], [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            out.append(child)
+            todo.append(child[0])
+    return out
+
+
+def _kill_tree(proc: subprocess.Popen[bytes]) -> None:
+    """SIGTERM the run's process group (eis up stops its services), then SIGKILL survivors.
+
+    Survivors are the descendants seen before the SIGTERM that still run with the same start
+    time (so a recycled pid is never signalled).
+    """
+    tree = _descendants(proc.pid)
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(KILL_GRACE_S)
+    except (ProcessLookupError, PermissionError, subprocess.TimeoutExpired):
+        pass
+    proc.kill()  # a no-op once it has been reaped
+    for pid, start in tree:
+        st = _stat(pid)
+        if st is not None and st[1] == start:
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.kill(pid, signal.SIGKILL)
+    proc.wait()
+
+
+def kill_all() -> None:
+    """Kill every mission still running in this process (an interrupted sweep)."""
+    with _LIVE_LOCK:
+        live = list(_LIVE)
+    for proc in live:
+        _kill_tree(proc)
+
+
+def _log_tail(log: Path, n_lines: int = 3) -> str:
+    lines = [ln.strip() for ln in log.read_text(errors="replace").splitlines() if ln.strip()]
+    return " | ".join(lines[-n_lines:])[-400:]
+
+
+def execute(job: Job) -> tuple[str, str, float]:
+    """Run the mission; (status, error, wall_s)."""
+    out = Path(job.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    log = out / "bench.log"
+    t0_s = time.perf_counter()
+    with log.open("wb") as f:
+        proc = subprocess.Popen(mission_argv(job), stdout=f, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, cwd=ROOT, start_new_session=True)
+        with _LIVE_LOCK:
+            _LIVE.add(proc)
+        try:
+            code = proc.wait(job.timeout_s)
+        except subprocess.TimeoutExpired:
+            _kill_tree(proc)
+            wall_s = time.perf_counter() - t0_s
+            return "timeout", f"no summary after {job.timeout_s:.0f} s wall: killed", wall_s
+        finally:
+            with _LIVE_LOCK:
+                _LIVE.discard(proc)
+    wall_s = time.perf_counter() - t0_s
+    if code != 0:
+        return "crashed", f"exit code {code}: {_log_tail(log)}", wall_s
+    if not (out / "summary.json").is_file():
+        return "crashed", f"exit code 0 but no summary.json: {_log_tail(log)}", wall_s
+    return "ok", "", wall_s
+
+
+def make_row(job: Job, scores: dict[str, Any], wall_s: float, status: str, error: str
+             ) -> dict[str, Any]:
+    """A results.csv row from a job, its scores and how it ran."""
+    sim_s = scores["total_time_s"]
+    return {
+        "room": job.room, "seed": job.seed, "planner": job.planner, "loss": job.loss,
+        "t_limit": job.t_limit_s, **scores, "wall_s": wall_s,
+        "sim_per_wall": sim_s / wall_s if wall_s > 0 and not math.isnan(sim_s) else math.nan,
+        "status": status, "error": error,
+    }
+
+
+def crashed_row(job: Job, error: str, wall_s: float = math.nan) -> dict[str, Any]:
+    """The row of a job that could not be run or scored at all."""
+    scores = metrics.failed_scores(load_scenario(job.scenario_path))
+    return make_row(job, scores, wall_s, "crashed", error[:400])
+
+
+def run_job(job: Job) -> dict[str, Any]:
+    """Run one mission and return its results.csv row (see services.bench.metrics)."""
+    scenario = load_scenario(job.scenario_path)
+    status, error, wall_s = execute(job)
+    scores = metrics.failed_scores(scenario)
+    if status == "ok":
+        try:
+            summary = json.loads((Path(job.out_dir) / "summary.json").read_text())
+            scores = metrics.score_summary(summary, scenario, job.loss, job.t_limit_s)
+        except Exception as exc:  # noqa: BLE001 - a bad summary is a crashed row
+            scores = metrics.failed_scores(scenario)
+            status, error = "crashed", f"unscorable summary.json: {exc!r}"[:400]
+    return make_row(job, scores, wall_s, status, error)
