@@ -13,13 +13,14 @@ from services.perception.core.pipeline import PerceptionCore
 class SimRig:
     """A scenario's World + HeadCamera, and the perception core fed by its renders."""
 
-    def __init__(self, scenario_name: str) -> None:
+    def __init__(self, scenario: object) -> None:
+        """``scenario``: a shipped scenario's name or a parsed ``sim.scenario.Scenario``."""
         from sim.scenario import load_scenario
         from sim.sensors import HeadCamera
         from sim.textures import face_textures
         from sim.world import World
 
-        self.scenario = load_scenario(scenario_name)
+        self.scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
         self.world = World(self.scenario)
         self.camera = HeadCamera(self.scenario.sensors.camera, self.world.client)
         i = self.camera.info
@@ -32,6 +33,12 @@ class SimRig:
 
     def close(self) -> None:
         self.world.close()
+
+    def frame(self, robot_pose: tuple[float, float, float], pan_rad: float,
+              rng: np.random.Generator):
+        """Render one view: (rgb, depth, perception CameraPose)."""
+        f = self.camera.render(robot_pose, pan_rad, rng=rng)
+        return f.rgb, f.depth_m, CameraPose(f.camera_pose.rotation, f.camera_pose.eye_m)
 
     def look(self, core: PerceptionCore, robot_pose: tuple[float, float, float], pan_rad: float,
              stamp_s: float, rng: np.random.Generator):

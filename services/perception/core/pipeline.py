@@ -97,7 +97,7 @@ class PerceptionCore:
         self.colours = ColourModels.from_textures(refs, self.cfg.detection.colour)
         self.verifier = Verifier(refs, self.cfg.verification)
         self.model = model if model is not None else AppearanceModel.load()
-        self.tracker = Tracker(self.cfg.tracker)
+        self.tracker = Tracker(self.cfg.tracker, self.sizes_m)
         self.counts: Counter = Counter()
         self.push_m = {k: 0.25 * float(s[0] + s[1]) for k, s in self.sizes_m.items()}
         self.max_size_m = {k: float(np.max(s)) for k, s in self.sizes_m.items()}
@@ -196,7 +196,7 @@ class PerceptionCore:
     # ---- state ----------------------------------------------------------------------------
     def reset(self) -> None:
         """Forget every track and counter (a new mission); models are kept."""
-        self.tracker = Tracker(self.cfg.tracker)
+        self.tracker = Tracker(self.cfg.tracker, self.sizes_m)
         self.counts = Counter()
 
     def candidates(self) -> list[Track]:

@@ -1,21 +1,53 @@
 """Candidate tracks: association of detections across images and position fusion.
 
 One filterpy ``KalmanFilter`` per candidate with a static-object model (state = 3D centre in
-the map frame, F = I, tiny process noise). The measurement covariance is anisotropic: along
-the viewing ray sigma = a + b r^2 (depth noise grows with range squared, plus the surface ->
-centre push error), across it sigma = c + d r^2 (bearing and blob-centroid error). Detections
-are associated per class by a Mahalanobis gate (chi-square, 3 dof) or, whatever the
-covariances say, when horizontally closer than ``same_object_radius_m`` (two boxes of a
-class cannot be closer than their size; near or partial views bias the surface -> centre
-push and the height), with an optimal
-assignment (scipy ``linear_sum_assignment``); an unassociated detection starts a new track
-with the next id of its class (``A-1``, ``A-2``, ...), so ids depend only on the input
-sequence. Same-class tracks that converge within that radius are merged into the older.
+the map frame, F = I). Measurement covariance (``measurement_cov``): along the viewing ray
+sigma = a + b r^2 (depth noise, surface -> centre push), across it c + d r^2 (bearing,
+blob centroid); a partial view (blob cut by the image border or partly hidden) adds an
+isotropic ``partial_sigma_frac`` x the class's largest side, because the centre of the
+visible part can be anywhere on the box. The filter's own P is the detections' information
+(F = I, tiny Q), so a track averages its views' random error and partial views weigh little;
+but views share a systematic error that averaging does not remove, so wherever the track's
+uncertainty is used (the gate, ``Track.covariance_m2``) P is floored at ``sigma_floor_m`` per
+axis: the track is never more confident than the detector's measured systematic error.
+
+Association is per class, by a Mahalanobis gate (chi-square, 3 dof) or, whatever the
+covariances say, when horizontally closer than the class's ``radius_m``: the smallest side of
+its box's footprint (each box holds a disc of that diameter, so two boxes of a class cannot
+have centres closer), then an optimal assignment (scipy ``linear_sum_assignment``). An
+unassociated detection starts a new track with the next id of its class (``A-1``, ``A-2``,
+...), so ids depend only on the input sequence. Same-class tracks closer than the radius are
+merged into the older one (information-weighted fusion; verified state and SIFT history
+carried over). Distinct boxes side by side (gap g) stay two tracks while their estimates are
+more than the radius apart, i.e. while the two estimates' errors towards each other add up to
+less than g: true for clear views (clean error p90 0.05 m, see ``MEASURED``) of a 0.05 m gap
+seen across the line of boxes from up to ~3 m (tested at 1.5-3 m); at the limit (merged
+blobs, one box hiding the other) the two estimates come within the radius and are merged into
+one track, and a neighbour first seen alone from beyond ~3.5 m falls inside the gate of the
+first box's track (the across-ray model c + d r^2 is wide there) unless both are in one image.
+
+MEASURED (``pytest -m slow -s tests/perception/test_ghosts.py -k measured``; PyBullet,
+640x480, camera 1.4 m high, tilt -15 deg, depth noise 0.005 z^2; 0.35-0.4 m boxes on 0.7 m
+tables and on the floor, 8 sides x 6 distances 0.8-5 m x 4 pans; the error of one detection's
+centre against ground truth):
+  clean views (not at the border, not occluded), table and floor, 1.5-5 m: horizontal error
+    median 0.03 m, p90 0.04-0.054 m, max 0.07 m; along the ray a systematic +0.03 m, across
+    p90 0.02 m, height p90 0.03 m. Not seen clean from closer than 1.5 m (at 0.8-1.2 m every
+    table box touches the image border, floor boxes are cut by the lower edge or out of view).
+  partial views (blob touches the border): table, < 1.5 m: median 0.09 m, p90 0.15 m, max
+    0.18 m; a 0.4 m floor box seen steeply from 1.4 m (estimate 1.6-1.9 m away, only the
+    box's far top part in view): median 0.12 m, p90 0.36 m, max 0.43 m, mostly along the ray
+    (0.35 m floor box: 0.10 / 0.14 / 0.15 m).
+Hence sigma_floor_m = 0.05 (the clean p90; unfloored, P falls to ~0.012 m after 20-30 views
+and the gate then rejected the 0.32-0.39 m partial views of a floor box: the ghosts) and
+partial_sigma_frac = 0.5 (0.2 m for a 0.4 m box: the 0.43 m worst case is ~2 sigma of the
+innovation, well inside the 99.9 % gate).
 """
 
 from __future__ import annotations
 
 import logging
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,26 +67,46 @@ STATES = (CANDIDATE, VERIFIED, REJECTED)
 
 @dataclass(frozen=True)
 class TrackerConfig:
-    """Measurement noise model and gating."""
+    """Measurement noise model and gating (derivations in the module docstring)."""
 
     sigma_along_m: float = 0.05  # a: along-ray sigma at zero range
     sigma_along_per_m2: float = 0.01  # b
     sigma_across_m: float = 0.03  # c: across-ray sigma at zero range
     sigma_across_per_m2: float = 0.004  # d
+    partial_sigma_frac: float = 0.5  # partial view: + this x largest box side (isotropic)
+    partial_occluded_frac: float = 0.1  # a blob more occluded than this is a partial view
+    sigma_floor_m: float = 0.05  # track sigma never below this per axis (systematic error)
     process_noise_m2: float = 1e-6  # per update (static object)
     gate_chi2: float = 16.27  # 3 dof, 99.9 %
     gate_max_m: float = 1.0  # never associate farther than this (Euclidean)
-    same_object_radius_m: float = 0.3  # always associate / merge closer (horizontally)
+    same_object_radius_m: float | None = None  # override of every class's radius_m
+    default_size_m: tuple[float, float, float] = (0.4, 0.4, 0.4)  # a class without a size
 
 
-def measurement_cov(ray_map: np.ndarray, range_m: float, cfg: TrackerConfig) -> np.ndarray:
-    """3x3 measurement covariance of a detection: along/across-ray sigmas growing with r^2."""
+def measurement_cov(ray_map: np.ndarray, range_m: float, cfg: TrackerConfig,
+                    partial_sigma_m: float = 0.0) -> np.ndarray:
+    """3x3 measurement covariance of a detection: along/across-ray sigmas growing with r^2,
+    plus an isotropic ``partial_sigma_m`` for a partial view."""
     u = np.asarray(ray_map, dtype=float)
     u = u / max(np.linalg.norm(u), 1e-9)
     s_al = cfg.sigma_along_m + cfg.sigma_along_per_m2 * range_m**2
     s_ac = cfg.sigma_across_m + cfg.sigma_across_per_m2 * range_m**2
     uu = np.outer(u, u)
-    return s_al**2 * uu + s_ac**2 * (np.eye(3) - uu)
+    return s_al**2 * uu + s_ac**2 * (np.eye(3) - uu) + partial_sigma_m**2 * np.eye(3)
+
+
+def floor_cov(p: np.ndarray, sigma_floor_m: float) -> np.ndarray:
+    """``p`` with every eigenvalue raised to at least sigma_floor_m^2 (same axes)."""
+    w, v = np.linalg.eigh(0.5 * (p + p.T))
+    return (v * np.maximum(w, sigma_floor_m**2)) @ v.T
+
+
+def fuse(x_a: np.ndarray, p_a: np.ndarray, x_b: np.ndarray, p_b: np.ndarray
+         ) -> tuple[np.ndarray, np.ndarray]:
+    """Information-weighted fusion of two independent estimates (mean, covariance)."""
+    info_a, info_b = np.linalg.inv(p_a), np.linalg.inv(p_b)
+    p = np.linalg.inv(info_a + info_b)
+    return p @ (info_a @ x_a + info_b @ x_b), 0.5 * (p + p.T)
 
 
 @dataclass
@@ -71,6 +123,7 @@ class Track:
     belief: np.ndarray = field(default_factory=lambda: np.full(N_BINS, 1.0 / N_BINS))
     p_target: float = 0.5  # P(this candidate is a real object of its class)
     inliers_history: list[int] = field(default_factory=list)
+    sigma_floor_m: float = 0.0  # covariance_m2 never below this per axis
 
     @property
     def position_m(self) -> np.ndarray:
@@ -79,21 +132,43 @@ class Track:
 
     @property
     def covariance_m2(self) -> np.ndarray:
-        """3x3 position covariance."""
-        return self.kf.P.copy()
+        """3x3 position covariance, floored at the systematic error (see module docstring)."""
+        return floor_cov(self.kf.P, self.sigma_floor_m)
 
 
 class Tracker:
     """All candidate tracks, updated image by image."""
 
-    def __init__(self, cfg: TrackerConfig | None = None) -> None:
+    def __init__(self, cfg: TrackerConfig | None = None,
+                 sizes_m: Mapping[str, Sequence[float]] | None = None) -> None:
+        """``sizes_m[class]``: box size (x, y, z), for the radius and partial-view noise."""
         self.cfg = cfg or TrackerConfig()
+        self.sizes_m = {k: np.asarray(v, dtype=float) for k, v in (sizes_m or {}).items()}
         self.tracks: list[Track] = []
         self._next_index: dict[str, int] = {}
 
     def get(self, track_id: str) -> Track | None:
         """The track with this id, or None."""
         return next((t for t in self.tracks if t.id == track_id), None)
+
+    def _size(self, class_name: str) -> np.ndarray:
+        return self.sizes_m.get(class_name, np.asarray(self.cfg.default_size_m, dtype=float))
+
+    def radius_m(self, class_name: str) -> float:
+        """Same-object radius of a class: its footprint's smallest side (or the override)."""
+        if self.cfg.same_object_radius_m is not None:
+            return float(self.cfg.same_object_radius_m)
+        return float(np.min(self._size(class_name)[:2]))
+
+    def is_partial(self, det: Detection) -> bool:
+        """Is the blob cut by the image border or partly hidden (centre estimate biased)?"""
+        return bool(det.touches_border or det.occluded_frac > self.cfg.partial_occluded_frac)
+
+    def detection_cov(self, det: Detection) -> np.ndarray:
+        """Measurement covariance of one detection (partial views inflated)."""
+        partial = self.cfg.partial_sigma_frac * float(np.max(self._size(det.class_name)))
+        return measurement_cov(det.ray_map, det.range_m, self.cfg,
+                               partial if self.is_partial(det) else 0.0)
 
     def _new_track(self, det: Detection, stamp_s: float) -> Track:
         k = self._next_index.get(det.class_name, 0) + 1
@@ -102,28 +177,34 @@ class Tracker:
         kf.x = np.asarray(det.position_m, dtype=float).reshape(3, 1)
         kf.F = np.eye(3)
         kf.H = np.eye(3)
-        kf.P = measurement_cov(det.ray_map, det.range_m, self.cfg)
+        kf.P = self.detection_cov(det)
         kf.Q = np.eye(3) * self.cfg.process_noise_m2
         tr = Track(f"{det.class_name}-{k}", det.class_name, kf, detections=1,
-                   first_stamp_s=stamp_s, last_stamp_s=stamp_s)
+                   first_stamp_s=stamp_s, last_stamp_s=stamp_s,
+                   sigma_floor_m=self.cfg.sigma_floor_m)
         self.tracks.append(tr)
         return tr
 
     def _gated_cost(self, tr: Track, det: Detection) -> float:
         """Mahalanobis distance squared of a detection to a track (inf outside the gate)."""
-        r = measurement_cov(det.ray_map, det.range_m, self.cfg)
         y = np.asarray(det.position_m, dtype=float) - tr.kf.x.reshape(3)
         dist = float(np.linalg.norm(y))
         if dist > self.cfg.gate_max_m:
             return np.inf
-        dist_xy = float(np.linalg.norm(y[:2]))
-        s = tr.kf.P + self.cfg.process_noise_m2 * np.eye(3) + r
+        s = tr.covariance_m2 + self.cfg.process_noise_m2 * np.eye(3) + self.detection_cov(det)
         d2 = float(y @ np.linalg.solve(s, y))
         if d2 <= self.cfg.gate_chi2:
             return d2
-        if dist_xy <= self.cfg.same_object_radius_m:
+        if float(np.linalg.norm(y[:2])) <= self.radius_m(tr.class_name):
             return self.cfg.gate_chi2 + dist
         return np.inf
+
+    def _apply(self, tr: Track, det: Detection, stamp_s: float) -> None:
+        """Kalman update of a track with one detection."""
+        tr.kf.predict()
+        tr.kf.update(np.asarray(det.position_m, float).reshape(3, 1), R=self.detection_cov(det))
+        tr.detections += 1
+        tr.last_stamp_s = stamp_s
 
     def update(self, detections: list[Detection], stamp_s: float) -> list[Track | None]:
         """Associate one image's detections and fuse them; returns the track of each detection
@@ -136,23 +217,17 @@ class Tracker:
         for name in sorted({detections[i].class_name for i in valid}):
             di = [i for i in valid if detections[i].class_name == name]
             tks = [t for t in self.tracks if t.class_name == name]
-            cost = np.array([[self._gated_cost(t, detections[i]) for i in di] for t in tks])
             matched: set[int] = set()
             if tks:
+                cost = np.array([[self._gated_cost(t, detections[i]) for i in di] for t in tks])
                 big = 1e9
                 c = np.where(np.isfinite(cost), cost, big)
                 rows, cols = linear_sum_assignment(c)
                 for r, col in zip(rows, cols, strict=True):
                     if c[r, col] >= big:
                         continue
-                    det = detections[di[col]]
-                    tr = tks[r]
-                    tr.kf.predict()
-                    tr.kf.update(np.asarray(det.position_m, float).reshape(3, 1),
-                                 R=measurement_cov(det.ray_map, det.range_m, self.cfg))
-                    tr.detections += 1
-                    tr.last_stamp_s = stamp_s
-                    out[di[col]] = tr
+                    self._apply(tks[r], detections[di[col]], stamp_s)
+                    out[di[col]] = tks[r]
                     matched.add(col)
             for col, i in enumerate(di):
                 if col not in matched:
@@ -160,34 +235,40 @@ class Tracker:
         merged = self._merge_duplicates()
         return [merged.get(id(t), t) if t is not None else None for t in out]
 
+    def _absorb(self, a: Track, b: Track) -> None:
+        """Fold track b into track a: fused position, counts, SIFT history, verified state."""
+        x, p = fuse(a.kf.x.reshape(3), a.kf.P, b.kf.x.reshape(3), b.kf.P)
+        a.kf.x = x.reshape(3, 1)
+        a.kf.P = p
+        a.detections += b.detections
+        a.first_stamp_s = min(a.first_stamp_s, b.first_stamp_s)
+        a.last_stamp_s = max(a.last_stamp_s, b.last_stamp_s)
+        a.inliers_history.extend(b.inliers_history)
+        if b.state == VERIFIED:
+            a.state, a.p_target = VERIFIED, 1.0
+
+    def _duplicate_pair(self) -> tuple[Track, Track] | None:
+        """The first (older, younger) same-class pair horizontally closer than the radius."""
+        for i, a in enumerate(self.tracks):
+            for b in self.tracks[i + 1:]:
+                if a.class_name != b.class_name:
+                    continue
+                if np.linalg.norm(a.position_m[:2] - b.position_m[:2]) <= self.radius_m(
+                        a.class_name):
+                    return a, b
+        return None
+
     def _merge_duplicates(self) -> dict[int, Track]:
-        """Merge same-class tracks closer than same_object_radius_m into the older one
-        (Kalman update with the younger's estimate); returns {id(removed): kept}."""
+        """Merge same-class tracks closer than the class radius into the older one (tracks
+        are kept in creation order, so ids stay stable); returns {id(removed): kept}."""
         replaced: dict[int, Track] = {}
-        changed = True
-        while changed:
-            changed = False
-            for i, a in enumerate(self.tracks):
-                for b in self.tracks[i + 1:]:
-                    if a.class_name != b.class_name:
-                        continue
-                    gap = np.linalg.norm(a.position_m[:2] - b.position_m[:2])
-                    if gap > self.cfg.same_object_radius_m:
-                        continue
-                    a.kf.update(b.kf.x.copy(), R=b.kf.P.copy())
-                    a.detections += b.detections
-                    a.last_stamp_s = max(a.last_stamp_s, b.last_stamp_s)
-                    a.inliers_history.extend(b.inliers_history)
-                    if b.state == VERIFIED:
-                        a.state, a.p_target = VERIFIED, 1.0
-                    self.tracks.remove(b)
-                    replaced[id(b)] = a
-                    for k, v in list(replaced.items()):
-                        if v is b:
-                            replaced[k] = a
-                    log.info("merged track %s into %s", b.id, a.id)
-                    changed = True
-                    break
-                if changed:
-                    break
+        while (pair := self._duplicate_pair()) is not None:
+            a, b = pair
+            self._absorb(a, b)
+            self.tracks.remove(b)
+            replaced[id(b)] = a
+            for k, v in list(replaced.items()):
+                if v is b:
+                    replaced[k] = a
+            log.info("merged track %s into %s", b.id, a.id)
         return replaced
