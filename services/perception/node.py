@@ -37,7 +37,11 @@ log = logging.getLogger("perception")
 STATE_CODES = {"candidate": 0, VERIFIED: 1, REJECTED: 2}
 TERMINAL_STATES = (2, 3)
 RUNNING = 1
-UNPAIRED_WAIT_NS = 2_000_000_000  # drop an image whose depth (or vice versa) never came
+# A frame waits for its image, depth, camera_info (robot_io sends all three with one stamp)
+# and camera pose however long they take: what is processed, and in which order, must not
+# depend on when messages arrive (topics overtake each other on Zenoh). Only a frame stuck
+# this long in wall time (a part was lost: a fault) is dropped, live only (tick).
+FRAME_WAIT_WALL_S = 10.0
 COLOURS = {0: (0.0, 1.0, 0.0), 1: (0.0, 0.5, 1.0), 2: (0.5, 0.5, 0.5)}
 
 
@@ -61,6 +65,7 @@ class PerceptionHandler(ReactiveHandler):
     seen_image_ns: int = 0
     last_image_ns: int = 0
     frames_dropped: int = 0
+    _stuck_since_s: float | None = None  # wall time the oldest pending frame began waiting
 
     def handle(self, received: Received) -> Sequence[Output]:
         topic, msg = received.topic, received.msg
@@ -83,30 +88,51 @@ class PerceptionHandler(ReactiveHandler):
         return self._process_ready() + self._acknowledge()
 
     def _process_ready(self) -> list[Output]:
-        """Process every frame whose image, depth and camera pose have all arrived."""
+        """Process frames in stamp order while the oldest one is complete (image, depth,
+        camera_info and camera pose all arrived); a frame never overtakes an older one."""
         outputs: list[Output] = []
         newest_tf = self.tf.latest_stamp_ns(schema.FRAME_ODOM, schema.FRAME_BASE) or 0
         for stamp_ns in sorted(set(self.images) | set(self.depths)):
-            paired = stamp_ns in self.images and stamp_ns in self.depths
-            if not paired:
-                if newest_tf - stamp_ns > UNPAIRED_WAIT_NS:
-                    self.images.pop(stamp_ns, None)
-                    self.depths.pop(stamp_ns, None)
-                    self._drop(stamp_ns, "image without depth (or depth without image)")
-                continue
-            if newest_tf < stamp_ns:
-                continue  # its camera pose has not arrived yet
-            if stamp_ns in self.infos:
-                self.intrinsics = self.infos.pop(stamp_ns)
-            elif newest_tf - stamp_ns <= UNPAIRED_WAIT_NS:
-                continue  # its camera_info may still come (a driver may send it less often)
-            image, depth = self.images.pop(stamp_ns), self.depths.pop(stamp_ns)
-            self.seen_image_ns = max(self.seen_image_ns, stamp_ns)
-            for old in [t for t in self.infos if t < stamp_ns]:
-                del self.infos[old]  # camera_info of frames that never came
-            if self._process(stamp_ns, image, depth):
-                outputs += self._publish(self.last_image_ns)
+            complete = (stamp_ns in self.images and stamp_ns in self.depths
+                        and stamp_ns in self.infos and newest_tf >= stamp_ns)
+            if not complete:
+                break
+            outputs += self._take(stamp_ns)
         return outputs
+
+    def _take(self, stamp_ns: int) -> list[Output]:
+        """Process (or, with a part missing, drop) the frame at ``stamp_ns``."""
+        image, depth = self.images.pop(stamp_ns, None), self.depths.pop(stamp_ns, None)
+        if stamp_ns in self.infos:
+            self.intrinsics = self.infos.pop(stamp_ns)
+        self.seen_image_ns = max(self.seen_image_ns, stamp_ns)
+        self._stuck_since_s = None
+        for old in [t for t in self.infos if t < stamp_ns]:
+            del self.infos[old]  # camera_info of frames that never came
+        if image is None or depth is None:
+            self._drop(stamp_ns, "image without depth (or depth without image)")
+            return []
+        if self._process(stamp_ns, image, depth):
+            return self._publish(self.last_image_ns)
+        return []
+
+    def tick(self, wall_s: float) -> Sequence[Output]:
+        """Fault path: the oldest frame has waited ``FRAME_WAIT_WALL_S`` for a lost part."""
+        pending = set(self.images) | set(self.depths)
+        if not pending:
+            self._stuck_since_s = None
+            return ()
+        if self._stuck_since_s is None:
+            self._stuck_since_s = wall_s
+            return ()
+        if wall_s - self._stuck_since_s < FRAME_WAIT_WALL_S:
+            return ()
+        oldest = min(pending)
+        log.warning("frame at %.3f s still incomplete after %.0f s: dropping it",
+                    oldest / 1e9, FRAME_WAIT_WALL_S)
+        if oldest not in self.infos and self.intrinsics is not None:
+            self.infos[oldest] = self.intrinsics  # a lost camera_info: use the last one
+        return self._take(oldest) + self._process_ready() + self._acknowledge()
 
     def _acknowledge(self) -> list[Output]:
         """Publish for each ended action once its last image has been processed.
