@@ -18,7 +18,7 @@ values were tuned to reproduce Figs. 11-13, see its header) as follows:
 - ``v_robot_m_s`` 0.4, ``yaw_rate_rad_s`` 0.8: a walking humanoid's pace and in-place turn.
 - ``radius_m`` 0.3: the robot footprint used by every shipped scenario.
 - ``t_map_s`` 2.0: an observe is 3 head pans (executive ``OBSERVE_PAN_RAD``) x 0.5 s capture
-  dwell (pybullet backend ``CAPTURE_S``) + ~0.4 rad turn to face the region at 0.8 rad/s.
+  dwell (``robot.capture_s``) + ~0.4 rad turn to face the region at 0.8 rad/s.
 - ``t_verify_s`` 1.0: the backend dwells ``t_verify_s`` per verify pan, then takes one image;
   1.0 s = observe's 0.5 s capture + 0.5 s for the in-place turn to face the group, which the
   executive's estimate (t_verify x pans) has no other term for.
@@ -93,10 +93,9 @@ HUMANOID = HumanoidProfile(
     # Footprint radius for path inflation, as in every shipped scenario.
     radius_m=0.3,
     # Backend: per verify pan a dwell of t_verify_s, then one image. 1.0 s = observe's 0.5 s
-    # capture (CAPTURE_S) + 0.5 s for the turn to face the group (~0.4 rad at 0.8 rad/s), which
-    # the executive's estimate t_verify x pans has no other term for.
+    # capture (robot.capture_s) + 0.5 s, the turn to face the group (~0.4 rad at 0.8 rad/s).
     t_verify_s=1.0,
-    # Observe: 3 head pans (executive OBSERVE_PAN_RAD) x 0.5 s capture (backend CAPTURE_S)
+    # Observe: 3 head pans (executive OBSERVE_PAN_RAD) x 0.5 s capture (robot.capture_s)
     # = 1.5 s, + ~0.4 rad turn to face the region at 0.8 rad/s = 0.5 s.
     t_map_s=2.0,
     # The paper's deadline (Sec. V-B2/3).

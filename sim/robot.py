@@ -18,10 +18,10 @@ the last yielded state put it.
 
 Safety: a path is checked before any motion (:meth:`SimRobot.plan_check`): finite
 waypoints inside the room, no segment leaving the room outline, a swept disc of
-``check_radius_m`` (default: scenario radius - 0.05 m, the planner's inflation minus grid
-slack; the humanoid itself is ~0.22 m wide) clear of every wall, piece of furniture and box,
-and a bundle of PyBullet rays along the sweep hitting nothing. A refused path raises
-:class:`PathRefused` (with the reason) and the robot does not move.
+``check_radius_m`` (default: ``RobotSpec.refuse_radius_m``, the planner's inflation minus
+the declared clearance margin; the humanoid itself is ~0.22 m wide) clear of every wall,
+piece of furniture and box, and a bundle of PyBullet rays along the sweep hitting nothing.
+A refused path raises :class:`PathRefused` (with the reason) and the robot does not move.
 
 Random numbers: the Generator passed in is split (``rng.spawn``) into independent streams
 for LRF noise, depth noise and odometry drift, so e.g. rendering more frames does not change
@@ -155,7 +155,7 @@ class SimRobot:
         self.dt_s = float(dt_s)
         self.gait = gait
         self.check_radius_m = (
-            max(0.05, spec.radius_m - 0.05) if check_radius_m is None else float(check_radius_m)
+            spec.refuse_radius_m if check_radius_m is None else float(check_radius_m)
         )
         self.clock = clock if clock is not None else SimClock()
         rng_lrf, rng_depth, rng_odom = rng.spawn(3)

@@ -101,7 +101,16 @@ class Distractor:
 
 @dataclass(frozen=True)
 class RobotSpec:
-    """The robot's start/goal pose and motion limits."""
+    """The robot's start/goal pose, motion limits and the clearances both sides use.
+
+    ``radius_m``: the footprint the planner keeps free around the robot (path inflation).
+    ``clearance_margin_m``: how much of that the robot may lose before it refuses a path
+    (robot_io refuses closer than ``radius_m - clearance_margin_m`` to anything it knows).
+    The map misses what the LRF plane misses, and a planned path is cell-accurate: a table
+    top overhangs its legs (all the LRF sees) by 0.055 m, a cell centre is up to half a cell
+    diagonal (0.035 m at 0.05 m cells) from the true point: 0.1 m covers both.
+    ``capture_s``: dwell for one scan + image of a look-around or observation.
+    """
 
     start_m: Vec2
     start_yaw_rad: float
@@ -109,6 +118,13 @@ class RobotSpec:
     v_robot_m_s: float = 0.25
     yaw_rate_rad_s: float = 0.5
     radius_m: float = 0.3
+    clearance_margin_m: float = 0.1
+    capture_s: float = 0.5
+
+    @property
+    def refuse_radius_m(self) -> float:
+        """Closer than this to an obstacle, the robot refuses to go."""
+        return max(0.05, self.radius_m - self.clearance_margin_m)
 
 
 @dataclass(frozen=True)
@@ -576,6 +592,9 @@ def _parse_robot(d: Mapping[str, Any]) -> RobotSpec:
         v_robot_m_s=_float(d, "v_robot_m_s", "robot.v_robot_m_s", 0.25, positive=True),
         yaw_rate_rad_s=_float(d, "yaw_rate_rad_s", "robot.yaw_rate_rad_s", 0.5, positive=True),
         radius_m=_float(d, "radius_m", "robot.radius_m", 0.3, positive=True),
+        clearance_margin_m=_float(d, "clearance_margin_m", "robot.clearance_margin_m", 0.1,
+                                  non_negative=True),
+        capture_s=_float(d, "capture_s", "robot.capture_s", 0.5, positive=True),
     )
 
 

@@ -88,8 +88,8 @@ class TourProblem:
 
 
 def robot_clearance_m(scenario: Scenario) -> float:
-    """The clearance the simulator demands (``SimRobot.check_radius_m``'s default rule)."""
-    return max(0.05, scenario.robot.radius_m - 0.05)
+    """The clearance the simulator demands (``SimRobot.check_radius_m``'s default)."""
+    return scenario.robot.refuse_radius_m
 
 
 def dwell_s(scenario: Scenario) -> float:

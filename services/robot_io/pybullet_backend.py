@@ -5,7 +5,7 @@ Actions (all in sim time, at the scenario's v_robot and yaw rate, steps of ``dt_
 - ``move``: walk the path (turn towards each waypoint, then walk), then turn to ``yaw_rad``
   if it is finite. Refused before any motion if the path is not walkable.
 - ``look_around``: turn in place to each heading ``current + pan_rad[i]``; at each, dwell
-  ``capture_s`` and take a scan and an image.
+  ``capture_s`` (the scenario's ``robot.capture_s``) and take a scan and an image.
 - ``observe``: turn to ``yaw_rad`` (if finite), then for each head pan in ``pan_rad``
   (default straight ahead) dwell ``capture_s``, take a scan and an image.
 - ``verify``: turn to ``yaw_rad`` (if finite), dwell ``t_verify_s`` (the scenario's), take an
@@ -42,8 +42,6 @@ from sim.scenario import Scenario, load_scenario
 from sim.sensors import CAMERA_FORWARD_M
 from sim.world import World
 
-CAPTURE_S = 0.5  # dwell to take a scan and an image while observing (5 LRF scans at 10 Hz;
-# 0.5 s keeps look-around and observe short: paper_fig10 plans with t_map = one observe)
 MAX_PAN_RAD = math.pi
 
 
@@ -68,12 +66,15 @@ class PyBulletBackend(Backend):
     simulated = True
 
     def __init__(
-        self, scenario: Scenario, seed: int, *, texture_px: int = 256, capture_s: float = CAPTURE_S
+        self, scenario: Scenario, seed: int, *, texture_px: int = 256,
+        capture_s: float | None = None,
     ) -> None:
         self.scenario = scenario
         self.world = World(scenario, texture_px=texture_px)
         self.robot = SimRobot(self.world, np.random.default_rng(seed))
-        self.capture_s = capture_s
+        # the robot's declared dwell per scan + image (robot.capture_s), which the planner's
+        # time model uses too
+        self.capture_s = scenario.robot.capture_s if capture_s is None else float(capture_s)
         lrf, cam_spec = scenario.sensors.lrf, scenario.sensors.camera
         info = self.robot.camera_info()
         self.camera = CameraModel(

@@ -21,7 +21,14 @@ from sim.random_room import (
     outside_start_view,
     sealed_area_m2,
 )
-from sim.scenario import Scenario, ScenarioError, list_scenarios, load_scenario, parse_scenario
+from sim.scenario import (
+    RobotSpec,
+    Scenario,
+    ScenarioError,
+    list_scenarios,
+    load_scenario,
+    parse_scenario,
+)
 from sim.scenario_io import dump_scenario, scenario_to_dict, write_scenario
 
 N_SEEDS = 40
@@ -133,7 +140,7 @@ def _constant(module_path: str, name: str) -> object:
 def test_profile_follows_the_executive_and_backend():
     observe_pans = _constant("services/planner/executive.py", "OBSERVE_PAN_RAD")
     look_pans = _constant("services/planner/executive.py", "LOOK_AROUND_PAN_RAD")
-    capture_s = _constant("services/robot_io/pybullet_backend.py", "CAPTURE_S")
+    capture_s = RobotSpec((0.0, 0.0), 0.0, (0.0, 0.0)).capture_s  # what robot_io dwells
     turn_s = 0.4 / HUMANOID.yaw_rate_rad_s
     assert HUMANOID.t_map_s == pytest.approx(len(observe_pans) * capture_s + turn_s)
     assert HUMANOID.t_verify_s == pytest.approx(capture_s + turn_s)
