@@ -43,7 +43,8 @@ def random_order_problem(n: int, rng: np.random.Generator, loss) -> OrderProblem
 
 def fig7a_setup():
     """The known state of paper_fig7a (see sim/scenarios/paper_fig7a.toml [known])."""
-    params = PlannerParams(v_robot_m_s=0.25, t_verify_s=8.0, t_map_s=10.0, k_area=185.0)
+    params = PlannerParams(v_robot_m_s=0.25, t_verify_s=8.0, t_map_s=10.0, k_area=185.0,
+                           consistent_entries=False)  # the paper's decomposition
     boxes = ((0.8, 4.0, 0.6, 0.6), (6.3, 4.5, 0.6, 0.6))
     tt = room_travel_time_fn(ROOM, 0.25, 0.3, boxes)
     state = PlannerState((3.5, 0.5), (3.5, 0.5), 0.0,

@@ -11,13 +11,21 @@ Definitions (where the paper is silent):
   from it (travel time finite; inside an obstacle the path planner gives inf);
 - a group's entry points are its members' usable outer-circle viewpoints; a region's are its
   given entry points (or points every 0.5 m along its polygon) that are reachable;
-- t_obs of an object group is its verification plan (eq. (1), sequential / parallel) from
-  the entry point nearest to the robot back to that entry point: order independent;
-- t_mov between groups is the minimum over entry-point pairs (Sec. IV-C-2), from the robot
-  to a group the minimum over its entry points, and back to the goal likewise; a robot (or
-  goal) already within the maximum range of a member is inside the group: t_mov = 0;
-- the next action is re-planned from the actual robot pose to the entry point of the next
-  group (or the goal) that realises t_mov.
+- each group has one entry point, its usable entry nearest to the robot: t_obs of an object
+  group is its verification plan (eq. (1), sequential / parallel) from that point back to
+  it, and every travel time to or from the group (from the robot, between groups, to the
+  goal) is measured at that point (``PlannerParams.consistent_entries``), so a plan never
+  crosses a group for free and a robot already near a group still pays for reaching the
+  point its plan starts at. ``consistent_entries=False`` is the paper's Sec. IV-C-2
+  (t_mov = minimum over entry-point pairs, 0 inside a group's range), kept for Table II;
+- every leg between two distinct points costs ``PlannerParams.leg_turn_s`` more (the turn in
+  place towards it, heading unknown when planning);
+- P_recog is 0 at a viewpoint without line of sight to its object (``line_of_sight_fn``);
+- a group of several candidates that the best plan leaves out is planned again as one group
+  per member, and the better plan kept: a group too long for the deadline does not hide a
+  member that fits;
+- the next action is re-planned from the actual robot pose to the next group's entry point
+  (or the goal).
 """
 
 from __future__ import annotations
@@ -25,13 +33,12 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from .group_verification import (
     CandidateView,
-    GroupVerification,
     ParallelView,
     VerifyContext,
     verify_group,
@@ -39,7 +46,7 @@ from .group_verification import (
 from .groups import cluster_candidates
 from .lookup import VerificationTables, free_space_pattern
 from .losses import Loss
-from .order import OrderProblem
+from .order import OrderProblem, is_better
 from .plan import GroupSummary, NextAction, Plan, PlanStep
 from .recognition import (
     PRecogByBin,
@@ -61,6 +68,8 @@ from .viewpoints import N_PER_RING, viewpoints_around
 
 log = logging.getLogger(__name__)
 TravelTimeFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
+LineOfSightFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
+"""``(viewpoints (K, 2), object_xy (2,)) -> bool (K,)``: the camera can see the object."""
 ROBOT, GOAL = 0, 1
 
 
@@ -106,6 +115,25 @@ def _safe_p(fn: PRecogByBin, vp: np.ndarray, xy: np.ndarray, cls: str, belief,
     return combine_belief(by_bin, belief)
 
 
+def _safe_visible(fn: LineOfSightFn | None, vp: np.ndarray, xy: np.ndarray,
+                  errors: list[str]) -> np.ndarray:
+    """1.0 where the object is in line of sight of a viewpoint, else 0.0 (P_recog = 0 there).
+
+    Without a function (offline planning on a known state) everything is visible; a failing
+    or malformed function is logged and treated the same way (no information)."""
+    if fn is None:
+        return np.ones(vp.shape[0])
+    try:
+        vis = np.asarray(fn(vp, xy), dtype=bool).reshape(-1)
+    except Exception as exc:
+        errors.append(f"line_of_sight_fn failed: {exc!r}")
+        return np.ones(vp.shape[0])
+    if vis.shape != (vp.shape[0],):
+        errors.append(f"line_of_sight_fn returned shape {vis.shape}, expected {(vp.shape[0],)}")
+        return np.ones(vp.shape[0])
+    return vis.astype(float)
+
+
 def _region_entries(region: Region) -> np.ndarray:
     pts = np.asarray(region.entry_points_m, dtype=float).reshape(-1, 2)
     if pts.shape[0] == 0 and len(region.polygon_m) >= 3:
@@ -143,6 +171,7 @@ def eq3_t_star_by_class(state: PlannerState, params: PlannerParams, p_recog_by_b
     for name, prior in state.classes.items():
         off, c_vv = free_space_pattern(prior.max_range_m, params.v_robot_m_s,
                                        params.ring_fractions)
+        c_vv = c_vv + params.leg_turn_s * (c_vv > 0)
         p = _safe_p(p_recog_by_bin, off, np.zeros(2), name, uniform_belief(), errors)
         e = (len(params.ring_fractions) - 1) * N_PER_RING
         sol = tables.eq1(p, c_vv, c_vv[e], c_vv[:, e], 0.0, params.t_verify_s)
@@ -152,7 +181,11 @@ def eq3_t_star_by_class(state: PlannerState, params: PlannerParams, p_recog_by_b
 
 @dataclass
 class Prepared:
-    """Everything order planning needs, built once per state (the loss can be swapped)."""
+    """Everything order planning needs, built once per state (the loss can be swapped).
+
+    ``rep[g]`` is group g's one entry point: where its observation starts and ends, and the
+    point every travel time to and from the group is measured at (``params.consistent_entries``;
+    otherwise the paper's minimum over entry-point pairs)."""
 
     problem: OrderProblem
     groups: list[GroupSummary]
@@ -162,6 +195,7 @@ class Prepared:
     ctx: VerifyContext | None
     dropped: list[dict]
     errors: list[str]
+    rep: list[int] = field(default_factory=list)
 
 
 def plan_observations(
@@ -174,10 +208,28 @@ def plan_observations(
     method: str = "auto",
     rng: np.random.Generator | None = None,
     max_iters: int = 200,
+    line_of_sight_fn: LineOfSightFn | None = None,
 ) -> Plan:
-    """Groups, their values and times, the best order under ``loss`` and the next action."""
-    prep = prepare(state, params, loss, travel_time_fn, p_recog_by_bin, tables)
-    return plan_prepared(prep, method, rng, max_iters)
+    """Groups, their values and times, the best order under ``loss`` and the next action.
+
+    A group of several candidates that the best plan leaves out may still be worth observing
+    in part (e.g. one member fits the deadline, all of them do not): those groups are split
+    into their members and planned again; the better plan is kept."""
+    prep = prepare(state, params, loss, travel_time_fn, p_recog_by_bin, tables,
+                   line_of_sight_fn)
+    plan = plan_prepared(prep, method, rng, max_iters)
+    chosen = {s.group_id for s in plan.steps}
+    left_out = {g.id for g in prep.groups
+                if g.kind == "objects" and len(g.members) > 1 and g.id not in chosen}
+    if not left_out:
+        return plan
+    split = prepare(state, params, loss, travel_time_fn, p_recog_by_bin, tables,
+                    line_of_sight_fn, split=left_out)
+    alt = plan_prepared(split, method, rng, max_iters)
+    if is_better(alt.utility, alt.total_time_s, [s.group_id for s in alt.steps],
+                 plan.utility, plan.total_time_s, [s.group_id for s in plan.steps]):
+        return alt
+    return plan
 
 
 def plan_prepared(prep: Prepared, method: str = "auto", rng: np.random.Generator | None = None,
@@ -190,9 +242,22 @@ def plan_prepared(prep: Prepared, method: str = "auto", rng: np.random.Generator
     res = solve_order(prep.problem, method, rng, max_iters)
     plan = build_plan(prep.problem, res, prep.groups, prep.problem.loss)
     plan.dropped, plan.errors = prep.dropped, prep.errors
-    plan.next_action = _next_action(prep.ctx, res, prep.groups, prep.entries, prep.members_of,
-                                    prep.pviews, prep.ctx.points)
+    plan.next_action = _next_action(prep, res)
     return plan
+
+
+@dataclass
+class _Build:
+    """The working state of :func:`prepare`: points, errors, dropped items."""
+
+    params: PlannerParams
+    pts: _Points = field(default_factory=_Points)
+    errors: list[str] = field(default_factory=list)
+    dropped: list[dict] = field(default_factory=list)
+
+    def drop(self, item_id: str, reason: str) -> None:
+        self.dropped.append({"id": item_id, "reason": reason})
+        log.info("planner: dropped %s: %s", item_id, reason)
 
 
 def prepare(
@@ -202,186 +267,269 @@ def prepare(
     travel_time_fn: TravelTimeFn,
     p_recog_by_bin: PRecogByBin,
     tables: VerificationTables | None = None,
+    line_of_sight_fn: LineOfSightFn | None = None,
+    split: set[str] | frozenset[str] = frozenset(),
 ) -> Prepared:
-    """Groups (Sec. IV-A), verification plans (IV-B), values and times (IV-C) for a state."""
+    """Groups (Sec. IV-A), verification plans (IV-B), values and times (IV-C) for a state.
+
+    ``line_of_sight_fn`` zeroes P_recog at viewpoints that cannot see their object; groups
+    whose id is in ``split`` are planned as one group per member."""
     tables = tables if tables is not None else VerificationTables(params.eps_s,
                                                                   params.max_nodes)
-    errors: list[str] = []
-    dropped: list[dict] = []
-
-    def drop(item_id: str, reason: str) -> None:
-        dropped.append({"id": item_id, "reason": reason})
-        log.info("planner: dropped %s: %s", item_id, reason)
-
+    b = _Build(params)
     elapsed = float(state.elapsed_s) if math.isfinite(state.elapsed_s) else math.nan
     if not (finite_xy(state.robot_xy_m) and finite_xy(state.goal_xy_m)) or math.isnan(elapsed):
         msg = "robot pose, goal or elapsed time is not finite: no plan"
         log.warning("planner: %s", msg)
         empty = OrderProblem(np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0),
                              np.zeros((0, 0)), math.inf, 0.0, loss)
-        return Prepared(empty, [], [], [], [], None, dropped, [msg])
+        return Prepared(empty, [], [], [], [], None, b.dropped, [msg])
     robot = np.asarray(state.robot_xy_m, dtype=float)
     goal = np.asarray(state.goal_xy_m, dtype=float)
-    pts = _Points()
-    pts.add(robot)
-    pts.add(goal)
-    # --- candidates: viewpoints, reachability (one small travel-time call)
+    b.pts.add(robot)
+    b.pts.add(goal)
+    kept = _reachable_candidates(b, state, travel_time_fn, robot, goal)
+    clusters = _split_clusters(cluster_candidates(
+        np.array([k[0].position_m for k in kept]).reshape(-1, 2),
+        np.array([k[2] for k in kept])), kept, split)
+    views = _candidate_views(b, kept, p_recog_by_bin, line_of_sight_fn)
+    par_pts = _parallel_points(b, clusters, views, kept)
+    regions = _region_inputs(b, state)
+    points = b.pts.array()
+    tt = _safe_tt(travel_time_fn, points, points, b.errors)
+    np.fill_diagonal(tt, 0.0)
+    tt = tt + params.leg_turn_s * (tt > 0)  # every leg starts with a turn towards it
+    ctx = VerifyContext(points, tt, tables, params)
+    reachable = np.isfinite(tt[ROBOT]) & np.isfinite(tt[:, GOAL])
+    out = _Groups()
+    for gi, cl in enumerate(clusters):
+        _object_group(b, out, ctx, state, [views[i] for i in cl], par_pts.get(gi), kept,
+                      p_recog_by_bin, line_of_sight_fn, reachable)
+    if regions:
+        _region_groups(b, out, ctx, state, regions, p_recog_by_bin, tables, reachable)
+    problem = _order_problem(out, ctx, params, elapsed, loss)
+    return Prepared(problem, out.groups, out.entries, out.members_of, out.pviews, ctx,
+                    b.dropped, b.errors, out.rep)
+
+
+def _reachable_candidates(b: _Build, state: PlannerState, travel_time_fn: TravelTimeFn,
+                          robot: np.ndarray, goal: np.ndarray
+                          ) -> list[tuple[Candidate, np.ndarray, float, np.ndarray]]:
+    """(candidate, viewpoints, range, usable mask) of candidates with a usable viewpoint."""
     cands: list[tuple[Candidate, np.ndarray, float]] = []
     for c in state.candidates:
         if not finite_xy(c.position_m):
-            drop(c.id, "candidate position is not finite")
+            b.drop(c.id, "candidate position is not finite")
             continue
         prior = state.classes.get(c.object_class)
         if prior is None:
-            drop(c.id, f"unknown object class {c.object_class!r}")
+            b.drop(c.id, f"unknown object class {c.object_class!r}")
             continue
         if c.belief is not None and not belief_valid(c.belief):
-            errors.append(f"candidate {c.id}: invalid orientation belief, using uniform")
+            b.errors.append(f"candidate {c.id}: invalid orientation belief, using uniform")
         vps = viewpoints_around(np.asarray(c.position_m), prior.max_range_m,
-                                params.ring_fractions)
+                                b.params.ring_fractions)
         cands.append((c, vps, prior.max_range_m))
-    usable_by_cand = []
-    if cands:
-        all_vp = np.concatenate([v for _, v, _ in cands])
-        ends = np.stack([robot, goal])
-        reach = _safe_tt(travel_time_fn, ends, all_vp, errors)
-        back = _safe_tt(travel_time_fn, all_vp, ends, errors)
-        ok = np.isfinite(reach[0]) & np.isfinite(back[:, 1])
-        off = 0
-        for _, v, _ in cands:
-            usable_by_cand.append(ok[off:off + len(v)])
-            off += len(v)
-    kept = []
-    for (c, vps, r), u in zip(cands, usable_by_cand, strict=True):
+    if not cands:
+        return []
+    all_vp = np.concatenate([v for _, v, _ in cands])
+    ends = np.stack([robot, goal])
+    reach = _safe_tt(travel_time_fn, ends, all_vp, b.errors)
+    back = _safe_tt(travel_time_fn, all_vp, ends, b.errors)
+    ok = np.isfinite(reach[0]) & np.isfinite(back[:, 1])
+    kept, off = [], 0
+    for c, vps, r in cands:
+        u = ok[off:off + len(vps)]
+        off += len(vps)
         if not np.any(u):
-            drop(c.id, "no reachable verification viewpoint")
+            b.drop(c.id, "no reachable verification viewpoint")
             continue
         kept.append((c, vps, r, u))
-    # --- groups of candidates (Sec. IV-A)
-    clusters = cluster_candidates(np.array([k[0].position_m for k in kept]).reshape(-1, 2),
-                                  np.array([k[2] for k in kept]))
-    views: list[CandidateView] = []
+    return kept
+
+
+def _split_clusters(clusters: list[list[int]], kept: list, split) -> list[list[int]]:
+    """Clusters whose group id is in ``split`` become one cluster per member."""
+    if not split:
+        return clusters
+    out = []
+    for cl in clusters:
+        gid = "obj:" + "+".join(kept[i][0].id for i in cl)
+        out += [[i] for i in cl] if gid in split else [cl]
+    return out
+
+
+def _candidate_views(b: _Build, kept: list, p_recog_by_bin: PRecogByBin,
+                     line_of_sight_fn: LineOfSightFn | None) -> list[CandidateView]:
+    """Each candidate's viewpoints in the point set with P_recog (0 without line of sight)."""
+    views = []
+    n_rings = len(b.params.ring_fractions)
+    outer_local = np.arange((n_rings - 1) * N_PER_RING, n_rings * N_PER_RING)
     for i, (c, vps, _r, u) in enumerate(kept):
-        idx = pts.add(vps)
-        p = _safe_p(p_recog_by_bin, vps, np.asarray(c.position_m), c.object_class,
-                    normalise_belief(c.belief), errors)
-        n_rings = len(params.ring_fractions)
-        outer_local = np.arange((n_rings - 1) * N_PER_RING, n_rings * N_PER_RING)
-        views.append(CandidateView(i, c.id, c.object_class, np.asarray(c.position_m, float),
-                                   idx, p, u.copy(), idx[outer_local[u[outer_local]]]))
+        idx = b.pts.add(vps)
+        xy = np.asarray(c.position_m, float)
+        p = _safe_p(p_recog_by_bin, vps, xy, c.object_class, normalise_belief(c.belief),
+                    b.errors)
+        p = p * _safe_visible(line_of_sight_fn, vps, xy, b.errors)
+        views.append(CandidateView(i, c.id, c.object_class, xy, idx, p, u.copy(),
+                                   idx[outer_local[u[outer_local]]]))
+    return views
+
+
+def _parallel_points(b: _Build, clusters: list[list[int]], views: list[CandidateView],
+                     kept: list) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """Parallel-strategy viewpoints (around the members' centroid) per multi-member cluster."""
     par_pts: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     for gi, cl in enumerate(clusters):
-        if 2 <= len(cl) <= params.max_parallel_members:
+        if 2 <= len(cl) <= b.params.max_parallel_members:
             centre = np.mean([views[i].xy for i in cl], axis=0)
             r = min(kept[i][2] for i in cl)
-            vps = viewpoints_around(centre, r, params.ring_fractions)
-            par_pts[gi] = (pts.add(vps), vps)
-    # --- regions
-    regions: list[tuple[Region, np.ndarray, float]] = []
+            vps = viewpoints_around(centre, r, b.params.ring_fractions)
+            par_pts[gi] = (b.pts.add(vps), vps)
+    return par_pts
+
+
+def _region_inputs(b: _Build, state: PlannerState) -> list[tuple[Region, np.ndarray, float]]:
+    """(region, entry point indices, area) of regions with an area and an entry point."""
+    regions = []
     for reg in state.regions:
         area = float(reg.area_m2) if (isinstance(reg.area_m2, (int, float))
                                       and math.isfinite(reg.area_m2) and reg.area_m2 > 0) \
             else polygon_area_m2(reg.polygon_m)
         if area <= 0:
-            drop(reg.id, "region area is not positive/finite")
+            b.drop(reg.id, "region area is not positive/finite")
             continue
         ent = _region_entries(reg)
         if ent.shape[0] == 0:
-            drop(reg.id, "region has no finite entry point")
+            b.drop(reg.id, "region has no finite entry point")
             continue
-        regions.append((reg, pts.add(ent), area))
-    points = pts.array()
-    tt = _safe_tt(travel_time_fn, points, points, errors)
-    np.fill_diagonal(tt, 0.0)
-    ctx = VerifyContext(points, tt, tables, params)
-    reachable = np.isfinite(tt[ROBOT]) & np.isfinite(tt[:, GOAL])
-    # --- object groups: verification planning
-    groups: list[GroupSummary] = []
-    entries: list[np.ndarray] = []
-    members_of: list[list[CandidateView]] = []
-    pviews: list[ParallelView | None] = []
-    verifs: list[GroupVerification | None] = []
-    for gi, cl in enumerate(clusters):
-        mem = [views[i] for i in cl]
-        for cv in mem:  # usable also needs the full matrix (e.g. asymmetric planners)
-            cv.usable &= reachable[cv.vp_idx]
-            cv.outer_idx = cv.outer_idx[reachable[cv.outer_idx]]
-        ent = np.unique(np.concatenate([cv.outer_idx for cv in mem]))
-        gid = "obj:" + "+".join(cv.id for cv in mem)
+        regions.append((reg, b.pts.add(ent), area))
+    return regions
+
+
+@dataclass
+class _Groups:
+    """Groups built so far, with their entry points, representative entry and members."""
+
+    groups: list[GroupSummary] = field(default_factory=list)
+    entries: list[np.ndarray] = field(default_factory=list)
+    rep: list[int] = field(default_factory=list)
+    members_of: list[list[CandidateView]] = field(default_factory=list)
+    pviews: list[ParallelView | None] = field(default_factory=list)
+
+    def add(self, g: GroupSummary, ent: np.ndarray, rep: int, mem: list[CandidateView],
+            pv: ParallelView | None) -> None:
+        self.groups.append(g)
+        self.entries.append(ent)
+        self.rep.append(rep)
+        self.members_of.append(mem)
+        self.pviews.append(pv)
+
+
+def _object_group(b: _Build, out: _Groups, ctx: VerifyContext, state: PlannerState,
+                  mem: list[CandidateView], par: tuple[np.ndarray, np.ndarray] | None,
+                  kept: list, p_recog_by_bin: PRecogByBin,
+                  line_of_sight_fn: LineOfSightFn | None, reachable: np.ndarray) -> None:
+    """Verification plan (eq. (1), sequential / parallel) of one cluster from its entry."""
+    tt = ctx.tt
+    for cv in mem:  # usable also needs the full matrix (e.g. asymmetric planners)
+        cv.usable &= reachable[cv.vp_idx]
+        cv.outer_idx = cv.outer_idx[reachable[cv.outer_idx]]
+    ent = np.unique(np.concatenate([cv.outer_idx for cv in mem]))
+    gid = "obj:" + "+".join(cv.id for cv in mem)
+    if ent.size == 0:
+        b.drop(gid, "no reachable entry point (outer-circle viewpoint)")
+        return
+    pv = None
+    if par is not None:
+        idx, vps = par
+        pm = np.stack([_safe_p(p_recog_by_bin, vps, cv.xy, cv.object_class,
+                               normalise_belief(kept[cv.index][0].belief), b.errors)
+                       * _safe_visible(line_of_sight_fn, vps, cv.xy, b.errors)
+                       for cv in mem])
+        in_range = np.all(np.stack([np.linalg.norm(vps - cv.xy, axis=1)
+                                    <= kept[cv.index][2] + 1e-9 for cv in mem]), axis=0)
+        sel = in_range & reachable[idx]
+        pv = ParallelView(idx[sel], pm[:, sel])
+    e_star = int(ent[np.argmin(tt[ROBOT, ent])])
+    gv = verify_group(ctx, mem, pv, e_star, e_star)
+    if not math.isfinite(gv.expected_time_s):
+        b.drop(gid, "verification plan has infinite expected time")
+        return
+    value = value_object_group([cv.object_class for cv in mem], state.classes)
+    out.add(GroupSummary(gid, "objects", [cv.id for cv in mem], value, gv.expected_time_s,
+                         gv.strategy, ctx.points[ent].tolist(),
+                         {"order": gv.order, "exact": gv.exact, "gap_s": gv.gap_s,
+                          "entry_m": ctx.points[e_star].tolist(), **gv.alternatives}),
+            ent, e_star, mem, pv)
+
+
+def _region_groups(b: _Build, out: _Groups, ctx: VerifyContext, state: PlannerState,
+                   regions: list, p_recog_by_bin: PRecogByBin, tables: VerificationTables,
+                   reachable: np.ndarray) -> None:
+    """Region groups: value eq. (9), time t_map + eq. (3), entered at the nearest entry."""
+    params = b.params
+    a_u = state.total_unknown_area_m2
+    if a_u is None or not math.isfinite(a_u) or a_u <= 0:
+        a_u = sum(r[2] for r in regions)
+    t_star_cls = eq3_t_star_by_class(state, params, p_recog_by_bin, tables, b.errors)
+    for reg, idx, area in regions:
+        ent = idx[reachable[idx]]
         if ent.size == 0:
-            drop(gid, "no reachable entry point (outer-circle viewpoint)")
+            b.drop(reg.id, "no reachable entry point")
             continue
-        pv = None
-        if gi in par_pts:
-            idx, vps = par_pts[gi]
-            pm = np.stack([_safe_p(p_recog_by_bin, vps, cv.xy, cv.object_class,
-                                   normalise_belief(kept[cv.index][0].belief), errors)
-                           for cv in mem])
-            in_range = np.all(np.stack([np.linalg.norm(vps - cv.xy, axis=1)
-                                        <= kept[cv.index][2] + 1e-9 for cv in mem]), axis=0)
-            sel = in_range & reachable[idx]
-            pv = ParallelView(idx[sel], pm[:, sel])
-        e_star = int(ent[np.argmin(tt[ROBOT, ent])])
-        gv = verify_group(ctx, mem, pv, e_star, e_star)
-        if not math.isfinite(gv.expected_time_s):
-            drop(gid, "verification plan has infinite expected time")
-            continue
-        value = value_object_group([cv.object_class for cv in mem], state.classes)
-        groups.append(GroupSummary(gid, "objects", [cv.id for cv in mem], value,
-                                   gv.expected_time_s, gv.strategy,
-                                   points[ent].tolist(),
-                                   {"order": gv.order, "exact": gv.exact, "gap_s": gv.gap_s,
-                                    **gv.alternatives}))
-        entries.append(ent)
-        members_of.append(mem)
-        pviews.append(pv)
-        verifs.append(gv)
-    # --- region groups: eqs. (3), (9)
-    if regions:
-        a_u = state.total_unknown_area_m2
-        if a_u is None or not math.isfinite(a_u) or a_u <= 0:
-            a_u = sum(r[2] for r in regions)
-        t_star_cls = eq3_t_star_by_class(state, params, p_recog_by_bin, tables, errors)
-        for reg, idx, area in regions:
-            ent = idx[reachable[idx]]
-            if ent.size == 0:
-                drop(reg.id, "no reachable entry point")
-                continue
-            t_mov_bar = (params.t_mov_between_objects_s
-                         if params.t_mov_between_objects_s is not None
-                         else mean_distance_in_region_m(area, reg.polygon_m)
-                         / params.v_robot_m_s)
-            t_obs = params.t_map_s + t_hat_obj(area, a_u, state.classes, t_star_cls,
-                                               t_mov_bar)
-            value = value_unknown_region(area, a_u, state.classes, params.k_area)
-            groups.append(GroupSummary("region:" + reg.id, "region", [reg.id], value, t_obs,
-                                       "map", points[ent].tolist(),
-                                       {"area_m2": area, "A_U_m2": a_u,
-                                        "t_map_s": params.t_map_s,
-                                        "t_hat_obj_s": t_obs - params.t_map_s,
-                                        "t_mov_bar_s": t_mov_bar}))
-            entries.append(ent)
-            members_of.append([])
-            pviews.append(None)
-            verifs.append(None)
-    # --- order planning
-    n = len(groups)
-    t_start = np.array([tt[ROBOT, e].min() for e in entries]) if n else np.zeros(0)
-    t_goal = np.array([tt[e, GOAL].min() for e in entries]) if n else np.zeros(0)
-    for g, mem in enumerate(members_of):  # already inside a group's verification area
-        if any(np.linalg.norm(robot - cv.xy) <= kept[cv.index][2] for cv in mem):
-            t_start[g] = 0.0
-        if any(np.linalg.norm(goal - cv.xy) <= kept[cv.index][2] for cv in mem):
-            t_goal[g] = 0.0
-    between = np.zeros((n, n))
-    for a in range(n):
-        for b in range(n):
-            if a != b:
-                between[a, b] = tt[np.ix_(entries[a], entries[b])].min()
-    problem = OrderProblem(np.array([g.value for g in groups], dtype=float),
-                           np.array([g.t_obs_s for g in groups], dtype=float),
-                           t_start, t_goal, between, float(tt[ROBOT, GOAL]), elapsed, loss)
-    return Prepared(problem, groups, entries, members_of, pviews, ctx, dropped, errors)
+        t_mov_bar = (params.t_mov_between_objects_s
+                     if params.t_mov_between_objects_s is not None
+                     else mean_distance_in_region_m(area, reg.polygon_m)
+                     / params.v_robot_m_s + params.leg_turn_s)
+        t_obs = params.t_map_s + t_hat_obj(area, a_u, state.classes, t_star_cls, t_mov_bar)
+        value = value_unknown_region(area, a_u, state.classes, params.k_area)
+        e_star = int(ent[np.argmin(ctx.tt[ROBOT, ent])])
+        out.add(GroupSummary("region:" + reg.id, "region", [reg.id], value, t_obs, "map",
+                             ctx.points[ent].tolist(),
+                             {"area_m2": area, "A_U_m2": a_u, "t_map_s": params.t_map_s,
+                              "t_hat_obj_s": t_obs - params.t_map_s,
+                              "t_mov_bar_s": t_mov_bar,
+                              "entry_m": ctx.points[e_star].tolist()}),
+                ent, e_star, [], None)
+
+
+def _order_problem(out: _Groups, ctx: VerifyContext, params: PlannerParams, elapsed: float,
+                   loss: Loss) -> OrderProblem:
+    """Eq. (2)'s arrays. Consistent entries: every leg is measured at the groups' one entry
+    point, where their t_obs starts and ends, so a plan cannot cross a group for free."""
+    tt, n = ctx.tt, len(out.groups)
+    if params.consistent_entries:
+        rep = np.asarray(out.rep, dtype=int)
+        t_start = tt[ROBOT, rep] if n else np.zeros(0)
+        t_goal = tt[rep, GOAL] if n else np.zeros(0)
+        between = tt[np.ix_(rep, rep)] if n else np.zeros((0, 0))
+        between = between.copy()
+        np.fill_diagonal(between, 0.0)
+    else:  # the paper's Sec. IV-C-2: minimum over entry-point pairs
+        t_start = np.array([tt[ROBOT, e].min() for e in out.entries]) if n else np.zeros(0)
+        t_goal = np.array([tt[e, GOAL].min() for e in out.entries]) if n else np.zeros(0)
+        robot, goal = ctx.points[ROBOT], ctx.points[GOAL]
+        for g, mem in enumerate(out.members_of):  # already inside the verification area
+            if any(np.linalg.norm(robot - cv.xy) <= _range_of(cv, ctx) for cv in mem):
+                t_start[g] = 0.0
+            if any(np.linalg.norm(goal - cv.xy) <= _range_of(cv, ctx) for cv in mem):
+                t_goal[g] = 0.0
+        between = np.zeros((n, n))
+        for a in range(n):
+            for c in range(n):
+                if a != c:
+                    between[a, c] = tt[np.ix_(out.entries[a], out.entries[c])].min()
+    return OrderProblem(np.array([g.value for g in out.groups], dtype=float),
+                        np.array([g.t_obs_s for g in out.groups], dtype=float),
+                        np.asarray(t_start, float), np.asarray(t_goal, float), between,
+                        float(tt[ROBOT, GOAL]), elapsed, loss)
+
+
+def _range_of(cv: CandidateView, ctx: VerifyContext) -> float:
+    """A candidate's maximum recognisable range: its outer ring's radius."""
+    vps = ctx.points[cv.vp_idx]
+    return float(np.max(np.linalg.norm(vps - cv.xy, axis=1)))
 
 
 def build_plan(problem: OrderProblem, res: SearchResult, groups: list[GroupSummary],
@@ -400,22 +548,28 @@ def build_plan(problem: OrderProblem, res: SearchResult, groups: list[GroupSumma
                 upper_bound=res.upper_bound, groups=groups)
 
 
-def _next_action(ctx: VerifyContext, res: SearchResult, groups, entries, members_of, pviews,
-                 points) -> NextAction:
+def _next_action(prep: Prepared, res: SearchResult) -> NextAction:
+    """The first group's first action, planned from the robot's pose to the point the order
+    plan continues from: the next group's entry point (or the goal)."""
+    ctx, groups, entries, points = prep.ctx, prep.groups, prep.entries, prep.ctx.points
     if not res.sequence:
         return NextAction("go_home", "", points[GOAL].tolist(), float(ctx.tt[ROBOT, GOAL]))
     g = res.sequence[0]
+    subgoal = GOAL
     if len(res.sequence) > 1:
-        nxt = entries[res.sequence[1]]
-        sub = ctx.tt[np.ix_(entries[g], nxt)]
-        subgoal = int(nxt[np.unravel_index(int(np.argmin(sub)), sub.shape)[1]])
-    else:
-        subgoal = GOAL
+        h = res.sequence[1]
+        if ctx.params.consistent_entries:
+            subgoal = prep.rep[h]
+        else:
+            nxt = entries[h]
+            sub = ctx.tt[np.ix_(entries[g], nxt)]
+            subgoal = int(nxt[np.unravel_index(int(np.argmin(sub)), sub.shape)[1]])
     if groups[g].kind == "region":
-        e = entries[g][int(np.argmin(ctx.tt[ROBOT, entries[g]]))]
+        e = prep.rep[g] if ctx.params.consistent_entries else \
+            entries[g][int(np.argmin(ctx.tt[ROBOT, entries[g]]))]
         return NextAction("observe_region", groups[g].id, points[e].tolist(),
                           float(ctx.tt[ROBOT, e]))
-    gv = verify_group(ctx, members_of[g], pviews[g], ROBOT, subgoal)
+    gv = verify_group(ctx, prep.members_of[g], prep.pviews[g], ROBOT, subgoal)
     if gv.first_point is None:
         e = entries[g][int(np.argmin(ctx.tt[ROBOT, entries[g]]))]
         return NextAction("verify", groups[g].id, points[e].tolist(), float("nan"))

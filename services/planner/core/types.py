@@ -44,6 +44,12 @@ class PlannerParams:
 
     t_mov_between_objects_s: eq. (3)'s t̄_mov; None = estimate it from the region's shape
     (mean distance between two points of the region / v_robot).
+    leg_turn_s: added to every travel leg between two distinct points: the in-place turn
+    towards it whose starting heading is unknown when planning (services.planner.core.motion);
+    0 = the paper's distance / v_robot.
+    consistent_entries: each group is entered and left at one entry point, where its t_obs
+    starts and ends, and travel is measured there (no free crossing of a group); False = the
+    paper's minimum over entry-point pairs (Sec. IV-C-2), kept for the paper's Table II.
     """
 
     v_robot_m_s: float = 0.25
@@ -56,6 +62,8 @@ class PlannerParams:
     max_nodes: int = 20_000
     max_parallel_members: int = 3
     max_sequential_orders_members: int = 6
+    leg_turn_s: float = 0.0
+    consistent_entries: bool = True
 
 
 @dataclass(frozen=True)
