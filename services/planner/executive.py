@@ -31,14 +31,27 @@ Unreachable targets and failed actions drop the group (logged, with the reason) 
 of the mission after ``MAX_FAILURES``; a candidate that failed ``MAX_VERIFY_ATTEMPTS``
 verifications is given up (it stays a candidate in the summary).
 
-Deadline margin: actual action durations are compared with their estimates (a move: the
-planner's travel time of the very path sent, path length / v_robot; an observation: t_map;
-a verification: t_verify per head pan); under a hard deadline (L3) the planner scales its time
-estimates by the worst ratio seen (clamped to 1 .. ``MAX_TIME_RATIO``), so it keeps planning
-inside the deadline even when its estimates are optimistic (the robot turns in place at every
-waypoint, which distance / v does not count). Estimating a move by the path actually sent,
-not by the plan's group-to-group t_mov (which ends at the group's nearest entry point, not at
-the viewpoint the robot goes to), makes the ratio measure the motion model only.
+Time estimates: every command's duration is estimated by the robot's declared motion model
+(``Mission.motion``, services.planner.core.motion: turn in place towards each waypoint at
+the yaw rate, walk at v_robot, turn to the final heading, dwell per image) from the robot's
+actual pose, so for the simulator they are exact. Planning, which does not know the
+headings of future legs, adds a quarter turn per leg, per verification and per observation
+(``_planning_params``). Actual durations are compared with these estimates (minus the
+planning charge they include); under the hard deadline (L3) every estimate is scaled by the
+worst ratio seen (clamped to 1 .. ``MAX_TIME_RATIO``): what the model cannot know (a real
+robot's acceleration, slip) is learned, and starts at 1 because the model is the robot's
+own declared behaviour. The first action (heading unknown) teaches nothing.
+
+The hard-deadline invariant (``_issue``): under L3 no command is sent unless the estimated
+end of it and of the commands queued after it, plus the estimated way home from where they
+end (the path the robot would walk, turns included), all scaled by the margin, comes before
+t_limit. Otherwise the group is dropped and the planner plans again without it (going home
+if nothing else fits). A candidate first seen on the way home is planned (at most
+``MAX_HOME_REPLANS`` times) before the mission ends.
+
+Paths are the map's shortest paths pulled straight wherever the straight segment stays on
+cells the robot may stand on (``WorldModel.pull_straight``): the humanoid turns in place at
+every waypoint, so fewer waypoints are faster.
 """
 
 from __future__ import annotations
@@ -57,6 +70,7 @@ from services.bus import codec, schema, stamps
 from services.bus.node_runner import Output
 from services.bus.zenoh_bus import Received
 from services.planner.core import Loss, Plan, PlannerParams, VerificationTables, plan_observations
+from services.planner.core.motion import MotionModel
 from services.planner.summary import mission_summary
 from services.planner.world_model import WorldModel, bearing
 
@@ -71,6 +85,8 @@ MAX_REGION_OBSERVES = 3
 REVISIT_MIN_M = 0.2
 MAX_TIME_RATIO = 2.0
 HEARTBEAT_S = 0.2
+MAX_HOME_REPLANS = 3  # new candidates seen on the way home: plan again at most this often
+GUARD_FREE = ("initial", "home", "replan")  # steps the deadline check never holds back
 WAIT_WARN_S = 10.0
 
 
@@ -85,6 +101,7 @@ class Mission:
     scenario: str
     planning_charge_s: float  # lockstep: sim time charged per planning cycle
     hard_deadline: bool
+    motion: MotionModel | None = None  # the robot's declared motion limits (None: v only)
 
 
 @dataclass
@@ -96,6 +113,7 @@ class Step:
     estimate_s: float = math.nan
     group_id: str = ""
     target_xy: tuple[float, float] | None = None
+    charge_s: float = 0.0  # planning time charged before it (in its reported duration)
 
 
 @dataclass
@@ -129,6 +147,7 @@ class Executive:
     start_ns: int | None = None
     now_ns: int = 0
     robot_xy: tuple[float, float] = (math.nan, math.nan)
+    robot_yaw: float = math.nan
     cycle: int = 0
     plans: list[dict] = field(default_factory=list)
     steps_done: list[dict] = field(default_factory=list)
@@ -141,6 +160,8 @@ class Executive:
     refused_entries: list[tuple[float, float]] = field(default_factory=list)
     finishing: str = ""
     finished: bool = False
+    home_known: set[str] | None = None  # open candidates when the robot was sent home
+    home_replans: int = 0
     _last_beat_s: float = 0.0
     _wait_since_s: float | None = None
     _rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
@@ -193,6 +214,8 @@ class Executive:
         self.in_flight = None
         if math.isfinite(msg.pose_x_m) and math.isfinite(msg.pose_y_m):
             self.robot_xy = (float(msg.pose_x_m), float(msg.pose_y_m))
+        if math.isfinite(msg.pose_yaw_rad):
+            self.robot_yaw = float(msg.pose_yaw_rad)
         self._record(step, msg)
         self.wait_upto_ns = stamps.to_ns(msg.last_sensor_stamp)
         if msg.state == FAILED:
@@ -205,7 +228,7 @@ class Executive:
                             zip(step.fields["path_x_m"], step.fields["path_y_m"], strict=True)]
         self.path_m.append(list(self.robot_xy))
         if msg.state == DONE and math.isfinite(step.estimate_s) and step.estimate_s > 1.0:
-            ratio = float(msg.duration_s) / step.estimate_s
+            ratio = (float(msg.duration_s) - step.charge_s) / step.estimate_s
             if self.mission.hard_deadline:
                 self.time_ratio = min(MAX_TIME_RATIO, max(self.time_ratio, ratio))
         ro = self.region_obs
@@ -245,18 +268,100 @@ class Executive:
             return ()
         self.wait_upto_ns = None
         if self.finishing:
+            if self._new_since_home() and self.home_replans < MAX_HOME_REPLANS:
+                self.home_replans += 1
+                log.info("new candidate(s) seen on the way home (%s): planning again",
+                         ", ".join(sorted(self._new_since_home())))
+                self.finishing = ""
+                return self._plan()
             return self._finish()
         return self._decide()
+
+    def _new_since_home(self) -> set[str]:
+        """Open candidates that were not known when the robot was sent home."""
+        if self.home_known is None or not self.at_goal():
+            return set()
+        return {c.id for c in self.world.open_candidates(self.excluded)} - self.home_known
+
+    def at_goal(self) -> bool:
+        """The robot stands at home (within a grid cell)."""
+        return math.dist(self.robot_xy, self.mission.goal_xy) < 0.1
 
     def _decide(self) -> Sequence[Output]:
         """The next command on a consistent state: the group's next step, or a new plan."""
         if self.queue:
-            return self._send(self.queue.pop(0))
+            return self._issue(self.queue.pop(0))
         follow_up = self._continue_region()
         if follow_up:
             self.queue = follow_up[1:]
-            return self._send(follow_up[0])
+            return self._issue(follow_up[0])
         return self._plan()
+
+    # -- the hard-deadline invariant -------------------------------------------------------
+    def _issue(self, step: Step, charge: bool = False) -> Sequence[Output]:
+        """Send ``step`` (and check the steps queued after it) unless, under the hard
+        deadline, their estimated end plus the estimated way home would not be before
+        t_limit; then drop the group and plan again without it."""
+        why = self._deadline_problem([step, *self.queue], charge)
+        if not why:
+            return self._send(step, charge)
+        log.info("deadline: not starting %s for %s: %s", step.action, step.group_id, why)
+        self.queue.clear()
+        self.region_obs = None
+        self._exclude(step.group_id, why)
+        return self._send(Step("observe", {"pan_rad": [0.0]}, group_id="replan"))
+
+    def _deadline_problem(self, steps: Sequence[Step], charge: bool) -> str:
+        """Why ``steps`` from now, then home, would end at or after t_limit ('' if not)."""
+        if not self.mission.hard_deadline or not steps or steps[0].group_id in GUARD_FREE:
+            return ""
+        scale = self._scale()
+        xy, yaw = self.robot_xy, self.robot_yaw
+        end_s = self._elapsed_s() + (self.mission.planning_charge_s if charge else 0.0)
+        for step in steps:
+            est, xy, yaw = self._estimate_from(step, xy, yaw)
+            end_s += est * scale
+        home_s = self._home_s(xy, yaw) * scale
+        t_limit = self.mission.loss.t_limit_s
+        if end_s + home_s < t_limit:
+            return ""
+        return (f"it would end at {end_s:.1f} s and the robot be home at "
+                f"{end_s + home_s:.1f} s, not before t_limit {t_limit:.1f} s")
+
+    def _home_s(self, xy: tuple[float, float], yaw: float) -> float:
+        """The estimated way home from a pose (inf if there is none)."""
+        if math.dist(xy, self.mission.goal_xy) < 0.05:
+            return 0.0
+        path = self._path(xy, self.mission.goal_xy)
+        if path is None:
+            return math.inf
+        return self._estimate_from(Step("move", {"path_x_m": path[:, 0].tolist(),
+                                                 "path_y_m": path[:, 1].tolist()}),
+                                   xy, yaw)[0]
+
+    def _estimate_from(self, step: Step, xy: tuple[float, float], yaw: float
+                       ) -> tuple[float, tuple[float, float], float]:
+        """(duration, end position, end heading) of ``step`` from a pose, by the declared
+        motion model (services.planner.core.motion); without one, the step's own estimate."""
+        m, f = self.mission.motion, step.fields
+        est = step.estimate_s if math.isfinite(step.estimate_s) else 0.0
+        end_yaw = f.get("yaw_rad", math.nan)
+        if step.action == "move":
+            path = np.column_stack([f["path_x_m"], f["path_y_m"]]).reshape(-1, 2)
+            if m is not None:
+                est, yaw = m.path_s(xy, yaw, path, end_yaw)
+            end_xy = (float(path[-1, 0]), float(path[-1, 1])) if len(path) else xy
+            return est, end_xy, yaw
+        if m is None:
+            return est, xy, end_yaw if math.isfinite(end_yaw) else yaw
+        if step.action == "look_around":
+            pans = f.get("pan_rad") or [0.0]
+            return m.look_around_s(yaw, pans), xy, yaw + float(pans[-1])
+        if step.action in ("observe", "verify"):
+            turn = m.turn_s(yaw, end_yaw)
+            dwell = m.dwell_s(step.action, len(f.get("pan_rad") or [0.0]))
+            return turn + dwell, xy, end_yaw if math.isfinite(end_yaw) else yaw
+        return est, xy, yaw
 
     # -- observing a region until it is mapped ------------------------------------------
     def _scale(self) -> float:
@@ -302,23 +407,27 @@ class Executive:
         target, travel_s = entry
         if min(math.dist(target, p) for p in ro.points) < REVISIT_MIN_M:
             return []
+        move = self._move_step(target, ro.group_id, travel_s)
+        if move is None:
+            return []
+        centroid = (float(region.centroid.x), float(region.centroid.y))
+        observe = Step("observe", {"yaw_rad": bearing(target, centroid),
+                                   "pan_rad": list(OBSERVE_PAN_RAD)},
+                       self.mission.params.t_map_s, ro.group_id, target)
+        steps = ([move] if move.fields["path_x_m"] else []) + [observe]
         spent = self._elapsed_s() - ro.start_s
-        next_s = (travel_s + self.mission.params.t_map_s) * self._scale()
+        next_s, xy, yaw = 0.0, self.robot_xy, self.robot_yaw
+        for step in steps:
+            est, xy, yaw = self._estimate_from(step, xy, yaw)
+            next_s += est * self._scale()
         if not spent + next_s <= ro.budget_s:
             log.info("%s: %.1f m2 still unknown, but %.1f s spent + %.1f s next > planned "
                      "t_obs %.1f s: re-planning", ro.group_id, float(region.area_m2), spent,
                      next_s, ro.budget_s)
             return []
-        move = self._move_step(target, ro.group_id, travel_s)
-        if move is None:
-            return []
-        centroid = (float(region.centroid.x), float(region.centroid.y))
         log.info("%s: %.1f m2 still unknown: observing again from %s", ro.group_id,
                  float(region.area_m2), np.round(target, 2).tolist())
-        observe = Step("observe", {"yaw_rad": bearing(target, centroid),
-                                   "pan_rad": list(OBSERVE_PAN_RAD)},
-                       self.mission.params.t_map_s, ro.group_id, target)
-        return ([move] if move.fields["path_x_m"] else []) + [observe]
+        return steps
 
     # -- planning ------------------------------------------------------------------------
     def _elapsed_s(self) -> float:
@@ -328,14 +437,13 @@ class Executive:
         self.cycle += 1
         self.region_obs = None
         m = self.mission
-        scale = self._scale()
-        params = replace(m.params, t_verify_s=m.params.t_verify_s * scale,
-                         t_map_s=m.params.t_map_s * scale)
+        params = self._planning_params()
         elapsed = self._elapsed_s() + m.planning_charge_s
         state = self.world.state(self.robot_xy, m.goal_xy, elapsed, self.excluded)
         plan = plan_observations(state, params, m.loss,
-                                 self.world.travel_time_fn(m.params.v_robot_m_s, scale),
-                                 self.world.p_recog_fn(), self.tables, rng=self._rng)
+                                 self.world.travel_time_fn(m.params.v_robot_m_s, self._scale()),
+                                 self.world.p_recog_fn(), self.tables, rng=self._rng,
+                                 line_of_sight_fn=self.world.line_of_sight_fn())
         for dropped in plan.dropped:
             log.info("group dropped by the planner: %s", dropped)
         self.plans.append(self._plan_record(plan))
@@ -344,7 +452,20 @@ class Executive:
         if not steps:
             return outputs + self._go_home("nothing left worth observing")
         self.queue = steps[1:]
-        return outputs + self._send(steps[0], charge=True)
+        return outputs + self._issue(steps[0], charge=True)
+
+    def _planning_params(self) -> PlannerParams:
+        """The parameters planning uses: the declared ones plus what the motion model says
+        every leg, verification and observation costs in turning (heading unknown when
+        planning: a quarter turn), times the learned margin."""
+        m, scale = self.mission, self._scale()
+        p = m.params
+        if m.motion is None:
+            return replace(p, t_verify_s=p.t_verify_s * scale, t_map_s=p.t_map_s * scale)
+        turn_s = m.motion.leg_turn_allowance_s()
+        observe_s = turn_s + m.motion.dwell_s("observe", len(OBSERVE_PAN_RAD))
+        return replace(p, t_verify_s=(p.t_verify_s + turn_s) * scale,
+                       t_map_s=max(p.t_map_s, observe_s) * scale, leg_turn_s=turn_s * scale)
 
     def _steps_for(self, plan: Plan) -> list[Step]:
         action = plan.next_action
@@ -400,15 +521,22 @@ class Executive:
                    ) -> Step | None:
         if math.dist(self.robot_xy, target) < 0.05:
             return Step("move", {"path_x_m": [], "path_y_m": []}, 0.0, group_id, target)
-        path = self.world.path(self.robot_xy, target)
-        if path is None or len(path) == 0:
+        path = self._path(self.robot_xy, target)
+        if path is None:
             return None
-        path = _simplify(np.asarray(path, float))
         return Step("move", {"path_x_m": path[:, 0].tolist(), "path_y_m": path[:, 1].tolist()},
                     estimate_s, group_id, target)
 
+    def _path(self, a: tuple[float, float], b: tuple[float, float]) -> np.ndarray | None:
+        """Waypoints the robot walks from a to b (None if unreachable): the map's shortest
+        path (clear of unknown space where possible), pulled straight wherever the straight
+        line stays on cells the robot may stand on, so it turns at corners only (every turn
+        costs time in place)."""
+        return self.world.walk_path(a, b)
+
     def _go_home(self, reason: str) -> Sequence[Output]:
         self.finishing = reason
+        self.home_known = {c.id for c in self.world.open_candidates(self.excluded)}
         move = self._move_step(self.mission.goal_xy, "home", math.nan)
         if move is None or not move.fields["path_x_m"]:
             if move is None:
@@ -433,8 +561,13 @@ class Executive:
         if step.group_id == "replan":
             self.wait_upto_ns = -1
             return self._maybe_continue()
+        if self.mission.motion is not None:  # unknown heading (the first action): no
+            # estimate to learn the margin from
+            step.estimate_s = (self._estimate_from(step, self.robot_xy, self.robot_yaw)[0]
+                               if math.isfinite(self.robot_yaw) else math.nan)
         cid = self.next_id
         self.next_id += 1
+        step.charge_s = self.mission.planning_charge_s if charge else 0.0
         self.in_flight, self.in_flight_id = step, cid
         fields = {"yaw_rad": math.nan, **step.fields}
         msg = codec.make(
@@ -475,18 +608,3 @@ class Executive:
 
 def _f(x: float) -> float:
     return float(x)
-
-
-def _simplify(path: np.ndarray, tol_m: float = 0.02) -> np.ndarray:
-    """Drop collinear grid waypoints (keep turns and the goal)."""
-    if len(path) <= 2:
-        return path[1:] if len(path) == 2 else path
-    keep = [0]
-    for i in range(1, len(path) - 1):
-        a, b, c = path[keep[-1]], path[i], path[i + 1]
-        ab, ac = b - a, c - a
-        cross = abs(ab[0] * ac[1] - ab[1] * ac[0]) / max(np.linalg.norm(ac), 1e-9)
-        if cross > tol_m:
-            keep.append(i)
-    keep.append(len(path) - 1)
-    return path[keep[1:]]

@@ -33,7 +33,6 @@ the executive's: move home, then ``/summary`` (``summary.mission_summary``).
 from __future__ import annotations
 
 import logging
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -102,7 +101,7 @@ class GreedyExecutive(Executive):
     def _decide(self) -> Sequence[Output]:
         if self.queue:
             step = self.queue[0]
-            fits, _ = self._fits(step.estimate_s, self.robot_xy, charge_s=0.0)
+            fits, _ = self._fits(self.queue, charge_s=0.0)
             if not fits:
                 self.queue.clear()
                 log.info("greedy: %s for %s no longer fits before t_limit with the way home",
@@ -117,9 +116,7 @@ class GreedyExecutive(Executive):
         decision = self._verify_decision() or self._frontier_decision()
         if decision is None:
             return self._end_at_home() if at_home else self._home_decision(REASON_DONE)
-        estimate_s = decision.t_mov_s + decision.t_obs_s
-        fits, time_s = self._fits(estimate_s, decision.target_m,
-                                  charge_s=self.mission.planning_charge_s)
+        fits, time_s = self._fits(decision.steps, charge_s=self.mission.planning_charge_s)
         if not fits:
             log.info("greedy: %s would end at %.1f s with the way home > t_limit %.1f s",
                      decision.group_id, time_s, self.mission.loss.t_limit_s)
@@ -132,11 +129,15 @@ class GreedyExecutive(Executive):
     def _home_decision(self, reason: str) -> Sequence[Output]:
         """Publish a plan with no group (going home) and send the robot home."""
         self.cycle += 1
-        home_s = self._home_s(self.robot_xy)
+        home_s = self._home_s(self.robot_xy, self.robot_yaw)
         outputs = [Output(schema.PLAN, self._decision_msg(None, self._elapsed_s() + home_s))]
         outputs += self._go_home(reason)
         self._homing_done = reason == REASON_DONE and self.in_flight is not None
         return outputs
+
+    def _new_since_home(self) -> set[str]:
+        """The executive's re-plan at home is replaced by :meth:`_finish`'s own decision."""
+        return set()
 
     def _finish(self) -> Sequence[Output]:
         """Home with nothing left: unless the way home showed something new (no deadline)."""
@@ -151,19 +152,20 @@ class GreedyExecutive(Executive):
         return super()._finish()
 
     # -- deadline -------------------------------------------------------------------------
-    def _home_s(self, xy: tuple[float, float]) -> float:
-        fn = self.world.travel_time_fn(self.mission.params.v_robot_m_s, self._scale())
-        t = np.asarray(fn(np.asarray([xy], float), np.asarray([self.mission.goal_xy], float)))
-        return float(t.reshape(-1)[0]) if t.size else math.inf
-
-    def _fits(self, estimate_s: float, end_xy: tuple[float, float], charge_s: float
-              ) -> tuple[bool, float]:
-        """(fits, projected mission end): now + charge + estimate + the way home vs t_limit."""
-        est = estimate_s if math.isfinite(estimate_s) else 0.0
-        end_s = self._elapsed_s() + charge_s + est * self._scale() + self._home_s(end_xy)
+    def _fits(self, steps: Sequence[Step], charge_s: float) -> tuple[bool, float]:
+        """(fits, projected mission end): now + charge + the steps' estimates + the way home
+        from where they end (the executive's motion-model estimates, turns included, times
+        the learned margin) against t_limit."""
+        scale = self._scale()
+        xy, yaw = self.robot_xy, self.robot_yaw
+        end_s = self._elapsed_s() + charge_s
+        for step in steps:
+            est, xy, yaw = self._estimate_from(step, xy, yaw)
+            end_s += est * scale
+        end_s += self._home_s(xy, yaw) * scale
         if self.mission.loss.kind == "none":
             return True, end_s
-        return end_s <= self.mission.loss.t_limit_s, end_s
+        return end_s < self.mission.loss.t_limit_s, end_s
 
     # -- candidates -----------------------------------------------------------------------
     def _travel_from_robot(self, points: np.ndarray) -> np.ndarray:

@@ -22,6 +22,7 @@ from services.bus.node_runner import service_main
 from services.perception.core.appearance import AppearanceModel
 from services.planner.core import ClassPrior, PlannerParams, make_loss
 from services.planner.core.frontiers import FrontierParams
+from services.planner.core.motion import MotionModel
 from services.planner.executive import Executive, Mission
 from services.planner.greedy import GreedyExecutive
 from services.planner.world_model import WorldModel
@@ -29,6 +30,7 @@ from services.planner.world_model import WorldModel
 log = logging.getLogger("planner")
 
 LOCKSTEP_PLANNING_CHARGE_S = 0.5
+UNKNOWN_CELL_M = 0.05  # the mapper's cell size: how far a hidden wall may be from a cell centre
 PLANNERS = ("eis", "greedy")
 
 
@@ -65,10 +67,17 @@ def build_handler(argv: list[str]) -> Executive:
         charge = LOCKSTEP_PLANNING_CHARGE_S if args.clock == "lockstep" else 0.0
     classes = {name: ClassPrior(c.value, c.expected_number, pp.max_recognisable_range_m)
                for name, c in sc.classes.items()}
+    # the robot's declared motion limits and dwells: the same values robot_io's backend is
+    # configured with (scenario [robot] and t_verify_s), so estimates include every turn
+    motion = MotionModel(sc.robot.v_robot_m_s, sc.robot.yaw_rate_rad_s, sc.robot.capture_s,
+                         pp.t_verify_s)
     mission = Mission(params, loss, args.loss, tuple(sc.robot.goal_m), sc.name, charge,
-                      hard_deadline=args.loss.lower() in ("hard", "l3"))
+                      hard_deadline=args.loss.lower() in ("hard", "l3"), motion=motion)
+    # walked paths keep the robot's refuse radius (plus a cell, the map's resolution error)
+    # from unknown space, where a wall the LRF has not seen may stand
     world = WorldModel(sc.robot.radius_m, sc.sensors.camera.height_m, classes,
-                       AppearanceModel.load())
+                       AppearanceModel.load(),
+                       unknown_clearance_m=sc.robot.refuse_radius_m + UNKNOWN_CELL_M)
     if args.planner == "greedy":
         # explore_lite-style: a frontier at least one robot diameter long; an observed or
         # refused goal blacklists the frontier cells within that distance

@@ -18,6 +18,7 @@ import numpy as np
 from services.bus import stamps
 from services.mapper.core.grid_map import from_ros_occupancy
 from services.mapper.core.travel_time import TravelTimeField
+from services.mapper.core.visibility import blocking_mask, line_of_sight
 from services.perception.core.appearance import AppearanceModel
 from services.perception.core.recognition import p_recog_by_bin
 from services.planner.core import Candidate, ClassPrior, PlannerState, Region
@@ -39,12 +40,15 @@ class WorldModel:
     grid: Any = None
     regions: Any = None
     candidates: Any = None
+    unknown_clearance_m: float = 0.0  # walked paths keep this far from unknown cells
     _field: TravelTimeField | None = field(default=None, repr=False)
+    _safe_field: TravelTimeField | None = field(default=None, repr=False)
+    _blocking: np.ndarray | None = field(default=None, repr=False)
 
     def update(self, topic_name: str, msg: Any) -> None:
         """Keep the newest message of each input topic."""
         if topic_name == "/map":
-            self.grid, self._field = msg, None
+            self.grid, self._field, self._safe_field, self._blocking = msg, None, None, None
         elif topic_name == "/mapper/regions":
             self.regions = msg
         elif topic_name == "/perception/candidates":
@@ -72,6 +76,40 @@ class WorldModel:
             self._field = TravelTimeField(occ, self.robot_radius_m)
         return self._field
 
+    def safe_field(self) -> TravelTimeField:
+        """Like :meth:`field`, also keeping ``unknown_clearance_m`` from unknown cells (a
+        wall the LRF has not seen yet may stand there); targets on the frontier snap to the
+        nearest such cell (within the clearance plus a cell)."""
+        if self._safe_field is None:
+            occ = self.field().map
+            self._safe_field = TravelTimeField(
+                occ, self.robot_radius_m, unknown_clearance_m=self.unknown_clearance_m,
+                snap_tolerance_m=self.unknown_clearance_m + 2 * occ.resolution_m)
+        return self._safe_field
+
+    def _footprint_diagonal_m(self) -> float:
+        """Largest horizontal diagonal of any class's box (0.4 m boxes if none modelled)."""
+        sizes = [np.asarray(self.model.size_m(c))[:2] for c in self.classes
+                 if c in self.model.classes]
+        return max((float(np.hypot(*s)) for s in sizes), default=float(np.hypot(0.4, 0.4)))
+
+    def line_of_sight_fn(self) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+        """``(K,2) viewpoints, (2,) object -> bool (K,)`` on the newest map.
+
+        The object's own cells (within half its diagonal plus a cell) are not tested, and
+        obstacles no longer than an object's diagonal plus 0.1 m (boxes, table legs) do not
+        block: they stand below the camera's ray (see services.mapper.core.visibility)."""
+        occ = self.field().map
+        diag_m = self._footprint_diagonal_m()
+        if self._blocking is None:
+            self._blocking = blocking_mask(occ, diag_m + 0.1)
+        blocking, ignore_m = self._blocking, 0.5 * diag_m + occ.resolution_m
+
+        def fn(viewpoints: np.ndarray, object_xy: np.ndarray) -> np.ndarray:
+            return line_of_sight(occ, blocking, viewpoints, object_xy, ignore_m)
+
+        return fn
+
     def travel_time_fn(self, v_robot_m_s: float, scale: float = 1.0
                        ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
         """``(N,2), (M,2) -> (N,M)`` seconds on the newest map, times ``scale`` (margin)."""
@@ -85,6 +123,52 @@ class WorldModel:
     def path(self, a_xy: tuple[float, float], b_xy: tuple[float, float]) -> np.ndarray | None:
         """Waypoints of the shortest path on the newest map (None if unreachable)."""
         return self.field().shortest_path(np.asarray(a_xy), np.asarray(b_xy))
+
+    def walk_path(self, a_xy: tuple[float, float], b_xy: tuple[float, float]
+                  ) -> np.ndarray | None:
+        """The waypoints the robot is sent along from a to b (not including a; None if
+        unreachable): the shortest path keeping clear of unknown space if there is one,
+        else the shortest path; collinear grid points dropped, then pulled straight."""
+        fields = [self.safe_field(), self.field()] if self.unknown_clearance_m > 0 \
+            else [self.field()]
+        for fld in fields:
+            path = fld.shortest_path(np.asarray(a_xy), np.asarray(b_xy))
+            if path is None or len(path) == 0:
+                continue
+            path = simplify_path(np.asarray(path, float))
+            if len(path):
+                return self.pull_straight(a_xy, path, fld)
+        return None
+
+    def pull_straight(self, start_xy: tuple[float, float], path: np.ndarray,
+                      fld: TravelTimeField | None = None) -> np.ndarray:
+        """``path`` with waypoints skipped wherever the straight segment from the last kept
+        point stays on traversable cells of ``fld`` (default :meth:`field`; sampled every
+        quarter cell). The first samples near the start may be off them: the robot may
+        stand where the grid snapped it from."""
+        fld = fld or self.field()
+        geo, ok = fld.geometry, fld.traversable
+        step_m = 0.25 * geo.resolution_m
+        snap_m = 1.5 * geo.resolution_m
+
+        def clear(a: np.ndarray, b: np.ndarray, from_start: bool) -> bool:
+            n = max(int(np.ceil(np.linalg.norm(b - a) / step_m)), 1)
+            t = np.linspace(0.0, 1.0, n + 1)
+            pts = a[None, :] + (b - a)[None, :] * t[:, None]
+            if from_start:
+                pts = pts[np.linalg.norm(pts - a, axis=1) > snap_m]
+            ix, iy, inside = geo.world_to_cell(pts)
+            return bool(np.all(inside) and np.all(ok[iy, ix]))
+
+        pts = np.asarray(path, dtype=float).reshape(-1, 2)
+        out, anchor, i = [], np.asarray(start_xy, dtype=float), 0
+        while i < len(pts):
+            j = len(pts) - 1
+            while j > i and not clear(anchor, pts[j], not out):
+                j -= 1
+            out.append(pts[j])
+            anchor, i = pts[j], j + 1
+        return np.array(out)
 
     def open_candidates(self, excluded: set[str]) -> list[Any]:
         """Candidate messages still to verify (not verified, rejected or given up)."""
@@ -137,6 +221,21 @@ class WorldModel:
             if c.id == cid:
                 return c
         return None
+
+
+def simplify_path(path: np.ndarray, tol_m: float = 0.02) -> np.ndarray:
+    """Drop the start cell and collinear grid waypoints (keep turns and the goal)."""
+    if len(path) <= 2:
+        return path[1:] if len(path) == 2 else path
+    keep = [0]
+    for i in range(1, len(path) - 1):
+        a, b, c = path[keep[-1]], path[i], path[i + 1]
+        ab, ac = b - a, c - a
+        cross = abs(ab[0] * ac[1] - ab[1] * ac[0]) / max(np.linalg.norm(ac), 1e-9)
+        if cross > tol_m:
+            keep.append(i)
+    keep.append(len(path) - 1)
+    return path[keep[1:]]
 
 
 def bearing(a: tuple[float, float], b: tuple[float, float]) -> float:

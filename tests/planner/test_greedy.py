@@ -8,8 +8,11 @@ leaves only the way home, and ends with the executive's summary.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,6 +21,8 @@ from services.bus import codec, schema
 from services.planner.executive import MAX_VERIFY_ATTEMPTS
 from services.planner.greedy import REASON_DEADLINE, REASON_DONE, GreedyExecutive
 from services.planner.node import build_handler
+from sim.scenario import load_scenario
+from sim.scenario_io import write_scenario
 from tests.planner.test_executive import (
     START,
     S,
@@ -49,8 +54,21 @@ def closet_unknown(grid_msg):  # noqa: F811
     return msg
 
 
+def _timed_scenario() -> str:
+    """paper_fig10 with the timing these tests' numbers were worked out for (a 6 s
+    verification dwell, 0.5 s per observation image), whatever paper_fig10 is tuned to."""
+    sc = load_scenario("paper_fig10")
+    sc = dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, t_verify_s=6.0),
+                             robot=dataclasses.replace(sc.robot, capture_s=0.5))
+    path = Path(tempfile.mkdtemp(prefix="greedy_")) / "fig10_timed.toml"
+    return str(write_scenario(sc, path))
+
+
+TIMED_SCENARIO = _timed_scenario()
+
+
 def greedy(*flags: str) -> GreedyExecutive:
-    ex = build_handler(["--scenario", "paper_fig10", "--planner", "greedy", *flags])
+    ex = build_handler(["--scenario", TIMED_SCENARIO, "--planner", "greedy", *flags])
     assert isinstance(ex, GreedyExecutive)
     return ex
 

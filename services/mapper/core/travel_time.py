@@ -66,14 +66,21 @@ class QueryCounters:
 
 def traversable_mask(occ_map: OccupancyMap, robot_radius_m: float, *,
                      unknown_is_free: bool = False,
-                     occupied_min: int = OCCUPIED_MIN) -> np.ndarray:
-    """Cells where a disc robot of the given radius can stand (centre clearance > radius)."""
+                     occupied_min: int = OCCUPIED_MIN,
+                     unknown_clearance_m: float = 0.0) -> np.ndarray:
+    """Cells where a disc robot of the given radius can stand (centre clearance > radius).
+
+    ``unknown_clearance_m`` > 0 also keeps that far from unknown cells (unknown space may
+    hide a wall the robot would refuse to pass close to)."""
     if not (math.isfinite(robot_radius_m) and robot_radius_m >= 0.0):
         raise ValueError(f"robot_radius_m must be finite and >= 0, got {robot_radius_m}")
     occupied = occ_map.occupied_mask(occupied_min)
     allowed = occ_map.free_mask(occupied_min)
     if unknown_is_free:
         allowed = allowed | occ_map.unknown_mask()
+    if unknown_clearance_m > 0.0 and occ_map.unknown_mask().any():
+        to_unknown_m = ndimage.distance_transform_edt(~occ_map.unknown_mask())
+        allowed = allowed & (to_unknown_m * occ_map.resolution_m > unknown_clearance_m)
     if not occupied.any():
         return allowed
     clearance_m = ndimage.distance_transform_edt(~occupied) * occ_map.resolution_m
@@ -108,7 +115,8 @@ class TravelTimeField:
 
     def __init__(self, occ_map: OccupancyMap, robot_radius_m: float, *,
                  unknown_is_free: bool = False, connectivity: int = 16,
-                 snap_tolerance_m: float = 0.2, occupied_min: int = OCCUPIED_MIN) -> None:
+                 snap_tolerance_m: float = 0.2, occupied_min: int = OCCUPIED_MIN,
+                 unknown_clearance_m: float = 0.0) -> None:
         if connectivity not in (8, 16):
             raise ValueError(f"connectivity must be 8 or 16, got {connectivity}")
         if not (math.isfinite(snap_tolerance_m) and snap_tolerance_m >= 0.0):
@@ -123,7 +131,8 @@ class TravelTimeField:
         self._warn = WarnOnce(logger)
         self.traversable = traversable_mask(occ_map, robot_radius_m,
                                             unknown_is_free=unknown_is_free,
-                                            occupied_min=occupied_min)
+                                            occupied_min=occupied_min,
+                                            unknown_clearance_m=unknown_clearance_m)
         self.traversable.setflags(write=False)
         h, w = self.geometry.shape
         self._node_of_cell = np.full(h * w, -1, dtype=np.int64)
