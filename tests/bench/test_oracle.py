@@ -215,7 +215,8 @@ def test_paper_fig10():
     p = tour_problem(s)
     assert p.ids == ("A", "B", "C") and p.shared[0][2]  # A and C share one image
     one_each = oracle_utility(s, "none", 60.0, shared_images=False)
-    assert one_each.time_s == pytest.approx(oracle_utility(s, "none", 60.0).time_s + 6.0)
+    dwell_s = s.planner.t_verify_s  # one image per object instead of one for A and C
+    assert one_each.time_s == pytest.approx(oracle_utility(s, "none", 60.0).time_s + dwell_s)
     for loss in ("none", "soft", "hard"):
         r = oracle_utility(s, loss, 60.0)
         print(f"paper_fig10 {loss}: value {r.value:.0f} time {r.time_s:.2f} s "

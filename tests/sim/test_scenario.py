@@ -65,9 +65,10 @@ def test_fig10_matches_the_paper(fig10):
         assert all(0.3 <= v <= 0.4 for v in s.classes[o.class_name].size_m)
     assert s.planner.t_limit_s == 60.0
     # k_area makes eq. (9) give Table III's 950 for the region the mapper measures at the
-    # first plan (the closet plus the corridor hidden from the door: 6.735 m^2)
+    # first plan (the closet plus the corridor hidden from the door: 6.705 m^2, see the
+    # scenario's header)
     expected = sum(s.classes[c].expected_number * s.classes[c].value for c in "ABC")
-    assert s.planner.k_area * 6.735 + expected == pytest.approx(950.0, abs=0.01)
+    assert s.planner.k_area * 6.705 + expected == pytest.approx(950.0, abs=0.01)
 
 
 def test_distractors_one_per_class(fig10):
