@@ -315,18 +315,24 @@ class Executive:
         """Why ``steps`` from now, then home, would end at or after t_limit ('' if not)."""
         if not self.mission.hard_deadline or not steps or steps[0].group_id in GUARD_FREE:
             return ""
-        scale = self._scale()
-        xy, yaw = self.robot_xy, self.robot_yaw
-        end_s = self._elapsed_s() + (self.mission.planning_charge_s if charge else 0.0)
-        for step in steps:
-            est, xy, yaw = self._estimate_from(step, xy, yaw)
-            end_s += est * scale
-        home_s = self._home_s(xy, yaw) * scale
+        steps_s, home_s = self._projected_s(steps)
+        end_s = self._elapsed_s() + (self.mission.planning_charge_s if charge else 0.0) + steps_s
         t_limit = self.mission.loss.t_limit_s
         if end_s + home_s < t_limit:
             return ""
         return (f"it would end at {end_s:.1f} s and the robot be home at "
                 f"{end_s + home_s:.1f} s, not before t_limit {t_limit:.1f} s")
+
+    def _projected_s(self, steps: Sequence[Step], with_home: bool = True
+                     ) -> tuple[float, float]:
+        """(how long ``steps`` take from the robot's pose, the way home from where they
+        end), by the motion model, each scaled by the learned margin."""
+        scale = self._scale()
+        xy, yaw, total_s = self.robot_xy, self.robot_yaw, 0.0
+        for step in steps:
+            est, xy, yaw = self._estimate_from(step, xy, yaw)
+            total_s += est * scale
+        return total_s, (self._home_s(xy, yaw) * scale if with_home else 0.0)
 
     def _home_s(self, xy: tuple[float, float], yaw: float) -> float:
         """The estimated way home from a pose (inf if there is none)."""
@@ -416,10 +422,7 @@ class Executive:
                        self.mission.params.t_map_s, ro.group_id, target)
         steps = ([move] if move.fields["path_x_m"] else []) + [observe]
         spent = self._elapsed_s() - ro.start_s
-        next_s, xy, yaw = 0.0, self.robot_xy, self.robot_yaw
-        for step in steps:
-            est, xy, yaw = self._estimate_from(step, xy, yaw)
-            next_s += est * self._scale()
+        next_s, _ = self._projected_s(steps, with_home=False)
         if not spent + next_s <= ro.budget_s:
             log.info("%s: %.1f m2 still unknown, but %.1f s spent + %.1f s next > planned "
                      "t_obs %.1f s: re-planning", ro.group_id, float(region.area_m2), spent,

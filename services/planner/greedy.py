@@ -156,13 +156,8 @@ class GreedyExecutive(Executive):
         """(fits, projected mission end): now + charge + the steps' estimates + the way home
         from where they end (the executive's motion-model estimates, turns included, times
         the learned margin) against t_limit."""
-        scale = self._scale()
-        xy, yaw = self.robot_xy, self.robot_yaw
-        end_s = self._elapsed_s() + charge_s
-        for step in steps:
-            est, xy, yaw = self._estimate_from(step, xy, yaw)
-            end_s += est * scale
-        end_s += self._home_s(xy, yaw) * scale
+        steps_s, home_s = self._projected_s(steps)
+        end_s = self._elapsed_s() + charge_s + steps_s + home_s
         if self.mission.loss.kind == "none":
             return True, end_s
         return end_s < self.mission.loss.t_limit_s, end_s
