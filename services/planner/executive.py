@@ -442,7 +442,9 @@ class Executive:
         m = self.mission
         params = self._planning_params()
         elapsed = self._elapsed_s() + m.planning_charge_s
-        state = self.world.state(self.robot_xy, m.goal_xy, elapsed, self.excluded)
+        # a robot inside the inflated map (it filled in around it) plans from its first step
+        start = self.world.escape_xy(self.robot_xy) or self.robot_xy
+        state = self.world.state(start, m.goal_xy, elapsed, self.excluded)
         plan = plan_observations(state, params, m.loss,
                                  self.world.travel_time_fn(m.params.v_robot_m_s, self._scale()),
                                  self.world.p_recog_fn(), self.tables, rng=self._rng,

@@ -124,11 +124,29 @@ class WorldModel:
         """Waypoints of the shortest path on the newest map (None if unreachable)."""
         return self.field().shortest_path(np.asarray(a_xy), np.asarray(b_xy))
 
+    def escape_xy(self, xy: tuple[float, float]) -> tuple[float, float] | None:
+        """Where a robot that stands closer to an obstacle than the planner's radius (the
+        map filled in around it, e.g. a box seen only on arrival) steps first: the nearest
+        traversable cell within the radius plus a cell. None if it needs no step (or none
+        is that close)."""
+        fld = self.field()
+        if fld.nodes_of(np.asarray([xy], dtype=float))[0] >= 0:
+            return None
+        near = fld.nearest_traversable_m(xy)
+        if near is None or near[1] > self.robot_radius_m + fld.geometry.resolution_m:
+            return None
+        return (float(near[0][0]), float(near[0][1]))
+
     def walk_path(self, a_xy: tuple[float, float], b_xy: tuple[float, float]
                   ) -> np.ndarray | None:
         """The waypoints the robot is sent along from a to b (not including a; None if
         unreachable): the shortest path keeping clear of unknown space if there is one,
-        else the shortest path; collinear grid points dropped, then pulled straight."""
+        else the shortest path; collinear grid points dropped, then pulled straight. From
+        a point inside the inflated map the robot first steps to :meth:`escape_xy`."""
+        escape = self.escape_xy(a_xy)
+        if escape is not None:
+            rest = self.walk_path(escape, b_xy)
+            return None if rest is None else np.vstack([np.asarray([escape]), rest])
         fields = [self.safe_field(), self.field()] if self.unknown_clearance_m > 0 \
             else [self.field()]
         for fld in fields:

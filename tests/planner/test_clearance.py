@@ -62,3 +62,24 @@ def test_every_planned_path_is_one_the_robot_accepts(room, tmp_path) -> None:
                 refused.append(why)
         assert ok.size and planned >= 40
         assert refused == []
+
+
+def test_a_robot_the_map_filled_in_around_still_plans_and_walks_out(tmp_path) -> None:
+    """Standing close to something first mapped on arrival (a floor box seen from beside
+    it; here a wall 0.03 m away, deep inside the planner's 0.3 m inflation): travel from
+    there is inf, so the planner plans from the first step out of it and the walked path
+    starts with that step (the robot used to drop every group and go home)."""
+    sc = load_scenario("paper_fig10")
+    ex = build_handler(["--scenario", "paper_fig10", "--loss", "none"])
+    with World(sc, texture_px=32) as world:
+        ex.world.update("/map", _map_msg(world.ground_truth_occupancy(0.05, 0.3)))
+    wall_x = 4.1  # W1, the closet's west wall, from y 3.1 to 5.5
+    robot = (wall_x - 0.05 - 0.03, 4.5)  # 0.03 m from the wall's face
+    fld = ex.world.field()
+    assert not np.isfinite(fld.travel_time_matrix([robot], [(2.0, 2.75)], 0.62)[0, 0])
+    step = ex.world.escape_xy(robot)
+    assert step is not None and 0.0 < np.hypot(step[0] - robot[0], step[1] - robot[1]) <= 0.35
+    assert np.isfinite(fld.travel_time_matrix([step], [(2.0, 2.75)], 0.62)[0, 0])
+    path = ex.world.walk_path(robot, (2.0, 2.75))
+    assert path is not None and tuple(path[0]) == pytest.approx(step)
+    assert ex.world.escape_xy((2.0, 2.75)) is None  # free space: no step

@@ -202,6 +202,17 @@ class TravelTimeField:
                        self.snap_tolerance_m)
         return nodes
 
+    def nearest_traversable_m(self, xy_m: Sequence[float]) -> tuple[np.ndarray, float] | None:
+        """The centre of the traversable cell nearest to a point on the map, and how far it
+        is (0 on a traversable cell); None off the map or with nothing traversable."""
+        ix, iy, inside = self.geometry.world_to_cell(_as_points([xy_m]))
+        if not inside[0] or not self.n_nodes:
+            return None
+        cell = int(iy[0] * self.geometry.width + ix[0])
+        target = int(self._snap_cell[cell])
+        w = self.geometry.width
+        return self.geometry.cell_centres(target % w, target // w), float(self._snap_dist_m[cell])
+
     def node_positions_m(self, nodes: np.ndarray) -> np.ndarray:
         """Cell-centre coordinates ``(N, 2)`` of graph nodes (NaN for -1)."""
         nodes = np.asarray(nodes, dtype=np.int64)
