@@ -120,10 +120,6 @@ class WorldModel:
 
         return fn
 
-    def path(self, a_xy: tuple[float, float], b_xy: tuple[float, float]) -> np.ndarray | None:
-        """Waypoints of the shortest path on the newest map (None if unreachable)."""
-        return self.field().shortest_path(np.asarray(a_xy), np.asarray(b_xy))
-
     def escape_xy(self, xy: tuple[float, float]) -> tuple[float, float] | None:
         """Where a robot that stands closer to an obstacle than the planner's radius (the
         map filled in around it, e.g. a box seen only on arrival) steps first: the nearest
