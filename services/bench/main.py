@@ -1,6 +1,6 @@
 """``eis bench rooms``: whole missions on generated rooms against the greedy and oracle baselines.
 
-    eis bench rooms --n 50 [--seed0 S] [--losses none,soft,hard] [--t-limit 60]
+    eis bench rooms --n 50 [--seed0 S | --seeds S1,S2,...] [--losses none,soft,hard] [--t-limit 60]
                     [--planners eis,greedy] [--workers W] [--ray auto|ADDRESS]
                     [--run-timeout-s 900] -o DIR
 
@@ -35,6 +35,16 @@ def _csv_list(choices: tuple[str, ...]) -> object:
     return parse
 
 
+def _seed_list(text: str) -> list[int]:
+    try:
+        seeds = [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seeds are integers, got {text!r}") from None
+    if not seeds:
+        raise argparse.ArgumentTypeError("no seeds given")
+    return list(dict.fromkeys(seeds))
+
+
 def parse_args(argv: list[str]) -> argparse.Namespace:
     """The flags of ``eis bench``."""
     p = argparse.ArgumentParser(prog="eis bench", description=__doc__.split("\n\n")[0])
@@ -43,6 +53,8 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     r.add_argument("--n", type=int, default=50, help="number of rooms (first n seeds)")
     r.add_argument("--seed0", type=int, default=None,
                    help="use seeds S, S+1, ... instead of the committed BENCH_SEEDS")
+    r.add_argument("--seeds", type=_seed_list, default=None,
+                   help="exactly these seeds (e.g. 1016,1035: re-run rooms of a sweep)")
     r.add_argument("--losses", type=_csv_list(report.LOSSES), default=list(report.LOSSES))
     r.add_argument("--t-limit", type=float, default=60.0, help="deadline t_limit in s")
     r.add_argument("--planners", type=_csv_list(PLANNERS), default=list(PLANNERS))
@@ -67,7 +79,8 @@ def run_rooms(args: argparse.Namespace, command: str) -> int:
     t0_s = time.perf_counter()
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
-    sweep = rooms.make_rooms(rooms.sweep_seeds(args.n, args.seed0), out)
+    seeds = args.seeds if args.seeds else rooms.sweep_seeds(args.n, args.seed0)
+    sweep = rooms.make_rooms(seeds, out)
     jobs = rooms.make_jobs(sweep, args.planners, args.losses, args.t_limit, out,
                            args.run_timeout_s)
     rows = rooms.oracle_rows(sweep, args.losses, args.t_limit)

@@ -61,7 +61,9 @@ def build_handler(argv: list[str]) -> Executive:
     k_limit = pp.k_limit if args.k_limit is None else args.k_limit
     loss = make_loss(args.loss, t_limit, k_limit)
     params = PlannerParams(v_robot_m_s=sc.robot.v_robot_m_s, t_verify_s=pp.t_verify_s,
-                           t_map_s=pp.t_map_s, k_area=pp.k_area)
+                           t_map_s=pp.t_map_s, k_area=pp.k_area,
+                           discount_found_objects=bool(pp.extra.get("discount_found_objects",
+                                                                    True)))
     charge = args.planning_charge_s
     if charge is None:
         charge = LOCKSTEP_PLANNING_CHARGE_S if args.clock == "lockstep" else 0.0

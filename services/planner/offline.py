@@ -45,7 +45,7 @@ from .core.travel import grid_travel_time_fn, room_travel_time_fn
 from .core.values import polygon_area_m2
 
 _PARAM_EXTRAS = ("ring_fractions", "t_mov_between_objects_s", "eps_s", "max_nodes",
-                 "consistent_entries")
+                 "consistent_entries", "discount_found_objects")
 
 
 @dataclasses.dataclass

@@ -222,7 +222,17 @@ class WorldModel:
         )
         area = float(self.regions.unknown_area_m2) if self.regions else 0.0
         return PlannerState(robot_xy, goal_xy, elapsed_s, cands, regions,
-                            area if area > 0 else None, dict(self.classes))
+                            area if area > 0 else None, dict(self.classes),
+                            self.found_by_class())
+
+    def found_by_class(self) -> dict[str, int]:
+        """Objects found per class: candidates and verified ones, given up or not (a rejected
+        candidate is not the object, so the object may still be in an unknown region)."""
+        found: dict[str, int] = {name: 0 for name in self.classes}
+        for c in self.candidates.candidates if self.candidates else []:
+            if c.class_name in found and c.state in (CANDIDATE_STATE, VERIFIED_STATE):
+                found[c.class_name] += 1
+        return found
 
     def region_centroid(self, region_id: str) -> tuple[float, float] | None:
         for r in self.regions.regions if self.regions else []:

@@ -175,7 +175,10 @@ def test_heartbeats_while_acting_and_summary_at_home(grid_msg) -> None:
     assert ex.finished and not ex.handle(status(9, 2, 6 * S, START))
 
 
-ALL_VERIFIED = {"states": {"A-1": 1, "C-1": 1, "B-1": 1}}
+# A and C verified, no B seen yet: nothing to verify, and both expected Bs (Table I) may be
+# in the unknown region, so its t_obs (eq. (3)) leaves time for a second look
+NO_OPEN_CANDIDATES = {"states": {"A-1": 1, "C-1": 1},
+                      "positions": {"A-1": (3.9, 0.7), "C-1": (4.8, 0.8)}}
 
 
 def _to_region_observation(ex, grid_msg, entries):
@@ -183,13 +186,13 @@ def _to_region_observation(ex, grid_msg, entries):
     ex.start()
     ex.handle(status(1, 2, 5 * S, START))
     outs = consistent(ex, grid_msg, 5 * S, regions={"entries": entries},
-                      candidates=ALL_VERIFIED)
+                      candidates=NO_OPEN_CANDIDATES)
     move = commands(outs)[0]
     assert move.action == "move" and ex.in_flight.group_id.startswith("region:")
     at = (move.path_x_m[-1], move.path_y_m[-1])
     outs = list(ex.handle(status(ex.in_flight_id, 2, 6 * S, at)))
     outs += consistent(ex, grid_msg, 6 * S, regions={"entries": entries},
-                       candidates=ALL_VERIFIED)
+                       candidates=NO_OPEN_CANDIDATES)
     observe = commands(outs)[0]
     assert observe.action == "observe"
     return at
@@ -204,7 +207,7 @@ def test_a_region_is_observed_again_until_mapped(grid_msg) -> None:
     # still unknown, now seen from another entry point: look again, without re-planning
     outs = list(ex.handle(status(ex.in_flight_id, 2, 7 * S, at)))
     outs += consistent(ex, grid_msg, 7 * S, regions={"entries": ((6.5, 4.0),), "area_m2": 3.0},
-                       candidates=ALL_VERIFIED)
+                       candidates=NO_OPEN_CANDIDATES)
     assert len(ex.plans) == plans_before
     follow = commands(outs)[0]
     assert follow.action == "move" and math.dist(
@@ -214,10 +217,10 @@ def test_a_region_is_observed_again_until_mapped(grid_msg) -> None:
     at2 = (follow.path_x_m[-1], follow.path_y_m[-1])
     ex.handle(status(ex.in_flight_id, 2, 8 * S, at2))
     consistent(ex, grid_msg, 8 * S, regions={"entries": ((6.5, 4.0),), "area_m2": 3.0},
-               candidates=ALL_VERIFIED)
+               candidates=NO_OPEN_CANDIDATES)
     outs = list(ex.handle(status(ex.in_flight_id, 2, 9 * S, at2)))
     outs += consistent(ex, grid_msg, 9 * S, regions={"entries": None},
-                       candidates=ALL_VERIFIED)
+                       candidates=NO_OPEN_CANDIDATES)
     assert len(ex.plans) == plans_before + 1
     assert [c.action for c in commands(outs)] == ["move"] and ex.finishing
 
@@ -227,13 +230,21 @@ def test_a_refused_entry_point_is_not_used_again(grid_msg) -> None:
     entries = ((6.5, 3.0), (6.6, 4.2))
     ex.start()
     ex.handle(status(1, 2, 5 * S, START))
-    outs = consistent(ex, grid_msg, 5 * S, regions={"entries": entries}, candidates=ALL_VERIFIED)
+    outs = consistent(ex, grid_msg, 5 * S, regions={"entries": entries},
+                      candidates=NO_OPEN_CANDIDATES)
     first = commands(outs)[0]
     first_target = (first.path_x_m[-1], first.path_y_m[-1])
     outs = list(ex.handle(status(ex.in_flight_id, 3, 6 * S, START, reason="refused")))
     outs += consistent(ex, grid_msg, 6 * S, regions={"entries": entries},
-                       candidates=ALL_VERIFIED)
+                       candidates=NO_OPEN_CANDIDATES)
     second = commands(outs)[0]
     assert second.action == "move"
     second_target = (second.path_x_m[-1], second.path_y_m[-1])
     assert math.dist(first_target, second_target) > 0.5  # the other entry point
+
+
+def test_found_objects_count_candidates_and_verified_not_rejected() -> None:
+    """What eq. (9) no longer expects in the unknown regions (world_model.found_by_class)."""
+    ex = build_handler(["--scenario", "paper_fig10", "--loss", "none"])
+    ex.handle(candidates(1 * S, states={"A-1": 1, "C-1": 2}))  # A verified, C rejected
+    assert ex.world.found_by_class() == {"A": 1, "B": 1, "C": 0}

@@ -103,6 +103,28 @@ def test_region_value_eq9_and_time_eq3():
     assert g1.detail["A_U_m2"] == 10.0
 
 
+def test_objects_already_found_are_not_expected_in_the_regions():
+    """Eq. (9)/(3) with n̄_j reduced by the objects found: A and one B found (candidate or
+    verified) leave one B and one C to be found in the unknown area; more found than
+    expected leaves none (not a negative number)."""
+    reg = Region("r1", 4.0, ((5.0, 0.0),))
+    params = PlannerParams(v_robot_m_s=0.25, t_verify_s=3.0, t_map_s=10.0, k_area=185.0,
+                           t_mov_between_objects_s=4.0)
+    found = {"A": 1, "B": 1, "C": 0}
+    state = PlannerState((0.0, 0.0), (0.0, 0.0), 0.0, (), (reg,), 10.0, CLASSES, found)
+    g = next(g for g in plan_observations(state, params, loss_l1(), EUCLID, MODEL).groups
+             if g.id == "region:r1")
+    assert g.value == pytest.approx(185.0 * 4.0 + 4.0 / 10.0 * (50 + 10))
+    rest = state.classes_still_unknown()
+    assert [rest[c].expected_number for c in "ABC"] == [0.0, 1.0, 1.0]
+    assert g.t_obs_s < plan_observations(_state(regions=[reg]), params, loss_l1(), EUCLID,
+                                         MODEL).groups[0].t_obs_s
+    too_many = PlannerState((0.0, 0.0), (0.0, 0.0), 0.0, (), (reg,), 10.0, CLASSES,
+                            {"A": 3, "B": 5, "C": 2})
+    g = plan_observations(too_many, params, loss_l1(), EUCLID, MODEL).groups[0]
+    assert g.value == pytest.approx(185.0 * 4.0)
+
+
 def test_nan_positions_are_dropped_with_a_reason():
     cands = [Candidate("bad", "A", (float("nan"), 1.0)), Candidate("ok", "A", (6.0, 0.0)),
              Candidate("weird", "Z", (3.0, 3.0))]

@@ -473,6 +473,8 @@ def _region_groups(b: _Build, out: _Groups, ctx: VerifyContext, state: PlannerSt
     if a_u is None or not math.isfinite(a_u) or a_u <= 0:
         a_u = sum(r[2] for r in regions)
     t_star_cls = eq3_t_star_by_class(state, params, p_recog_by_bin, tables, b.errors)
+    # objects already found are not in the regions (params.discount_found_objects)
+    unseen = state.classes_still_unknown() if params.discount_found_objects else state.classes
     for reg, idx, area in regions:
         ent = idx[reachable[idx]]
         if ent.size == 0:
@@ -482,8 +484,8 @@ def _region_groups(b: _Build, out: _Groups, ctx: VerifyContext, state: PlannerSt
                      if params.t_mov_between_objects_s is not None
                      else mean_distance_in_region_m(area, reg.polygon_m)
                      / params.v_robot_m_s + params.leg_turn_s)
-        t_obs = params.t_map_s + t_hat_obj(area, a_u, state.classes, t_star_cls, t_mov_bar)
-        value = value_unknown_region(area, a_u, state.classes, params.k_area)
+        t_obs = params.t_map_s + t_hat_obj(area, a_u, unseen, t_star_cls, t_mov_bar)
+        value = value_unknown_region(area, a_u, unseen, params.k_area)
         e_star = int(ent[np.argmin(ctx.tt[ROBOT, ent])])
         out.add(GroupSummary("region:" + reg.id, "region", [reg.id], value, t_obs, "map",
                              ctx.points[ent].tolist(),

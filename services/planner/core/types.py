@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -50,6 +50,9 @@ class PlannerParams:
     consistent_entries: each group is entered and left at one entry point, where its t_obs
     starts and ends, and travel is measured there (no free crossing of a group); False = the
     paper's minimum over entry-point pairs (Sec. IV-C-2), kept for the paper's Table II.
+    discount_found_objects: eq. (9)'s object term and eq. (3) expect in the unknown regions
+    only the objects not found yet (``PlannerState.found_by_class``); False = the paper's
+    n̄_j per room whatever has been found (kept for the paper's own room, Table III).
     """
 
     v_robot_m_s: float = 0.25
@@ -64,6 +67,7 @@ class PlannerParams:
     max_sequential_orders_members: int = 6
     leg_turn_s: float = 0.0
     consistent_entries: bool = True
+    discount_found_objects: bool = True
 
 
 @dataclass(frozen=True)
@@ -71,6 +75,9 @@ class PlannerState:
     """What the planner knows now: robot pose, home, elapsed time, candidates, regions.
 
     total_unknown_area_m2: A_U; None = the sum of the regions' areas.
+    found_by_class: objects of each class already found (candidates, verified or given up;
+    not rejected). Eq. (9) and (3) then expect only the rest, max(n̄_j - found_j, 0), in
+    the unknown regions; empty = the paper's n̄_j (nothing found yet).
     """
 
     robot_xy_m: tuple[float, float]
@@ -80,6 +87,15 @@ class PlannerState:
     regions: tuple[Region, ...] = ()
     total_unknown_area_m2: float | None = None
     classes: dict[str, ClassPrior] = field(default_factory=dict)
+    found_by_class: dict[str, int] = field(default_factory=dict)
+
+    def classes_still_unknown(self) -> dict[str, ClassPrior]:
+        """The priors with each expected number reduced by the objects already found."""
+        if not self.found_by_class:
+            return self.classes
+        return {name: replace(p, expected_number=max(
+                    p.expected_number - float(self.found_by_class.get(name, 0)), 0.0))
+                for name, p in self.classes.items()}
 
 
 def finite_xy(xy) -> bool:
