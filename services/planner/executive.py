@@ -79,7 +79,7 @@ log = logging.getLogger("planner")
 DONE, FAILED = 2, 3
 MAX_FAILURES = 2
 MAX_VERIFY_ATTEMPTS = 4
-LOOK_AROUND_PAN_RAD = (-0.6, 0.0, 0.6)
+LOOK_AROUND_PAN_RAD = (-0.6, 0.0, 0.6)  # the paper's room (Fig. 10); node.start_headings
 OBSERVE_PAN_RAD = (-0.7, 0.0, 0.7)
 MAX_REGION_OBSERVES = 3
 REVISIT_MIN_M = 0.2
@@ -102,6 +102,7 @@ class Mission:
     planning_charge_s: float  # lockstep: sim time charged per planning cycle
     hard_deadline: bool
     motion: MotionModel | None = None  # the robot's declared motion limits (None: v only)
+    look_around_pan_rad: tuple[float, ...] = LOOK_AROUND_PAN_RAD  # start headings (rel.)
 
 
 @dataclass
@@ -171,7 +172,8 @@ class Executive:
         """The paper's initial state: observe several directions at the entrance."""
         self.robot_xy = self.mission.goal_xy
         self.path_m.append(list(self.robot_xy))
-        step = Step("look_around", {"pan_rad": list(LOOK_AROUND_PAN_RAD)}, group_id="initial")
+        step = Step("look_around", {"pan_rad": list(self.mission.look_around_pan_rad)},
+                    group_id="initial")
         return self._send(step)
 
     def handle(self, received: Received) -> Sequence[Output]:

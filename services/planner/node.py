@@ -16,13 +16,14 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 
 from services.bus.cli_args import add_bus_args
 from services.bus.node_runner import service_main
 from services.perception.core.appearance import AppearanceModel
 from services.planner.core import ClassPrior, PlannerParams, make_loss
 from services.planner.core.frontiers import FrontierParams
-from services.planner.core.motion import MotionModel
+from services.planner.core.motion import MotionModel, look_around_pans
 from services.planner.executive import Executive, Mission
 from services.planner.greedy import GreedyExecutive
 from services.planner.world_model import WorldModel
@@ -32,6 +33,17 @@ log = logging.getLogger("planner")
 LOCKSTEP_PLANNING_CHARGE_S = 0.5
 UNKNOWN_CELL_M = 0.05  # the mapper's cell size: how far a hidden wall may be from a cell centre
 PLANNERS = ("eis", "greedy")
+
+
+def start_headings(sc) -> tuple[float, ...]:
+    """The start look-around: ``[planner] look_around_pan_rad`` if given, else the headings
+    whose images span ``look_around_deg`` (default 180: the room in front of its entrance)
+    with the declared camera's field of view."""
+    extra = sc.planner.extra
+    if "look_around_pan_rad" in extra:
+        return tuple(float(p) for p in extra["look_around_pan_rad"])
+    sweep_rad = math.radians(float(extra.get("look_around_deg", 180.0)))
+    return look_around_pans(math.radians(sc.sensors.camera.hfov_deg), sweep_rad)
 
 
 def parse_args(argv: list[str]) -> argparse.Namespace:
@@ -74,7 +86,8 @@ def build_handler(argv: list[str]) -> Executive:
     motion = MotionModel(sc.robot.v_robot_m_s, sc.robot.yaw_rate_rad_s, sc.robot.capture_s,
                          pp.t_verify_s)
     mission = Mission(params, loss, args.loss, tuple(sc.robot.goal_m), sc.name, charge,
-                      hard_deadline=args.loss.lower() in ("hard", "l3"), motion=motion)
+                      hard_deadline=args.loss.lower() in ("hard", "l3"), motion=motion,
+                      look_around_pan_rad=start_headings(sc))
     # walked paths keep the robot's refuse radius (plus a cell, the map's resolution error)
     # from unknown space, where a wall the LRF has not seen may stand
     world = WorldModel(sc.robot.radius_m, sc.sensors.camera.height_m, classes,

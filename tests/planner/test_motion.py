@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from services.planner.core.motion import MotionModel
+from services.planner.core.motion import MotionModel, look_around_pans
 from sim.robot import SimRobot
 from sim.scenario import load_scenario
 from sim.world import World
@@ -48,3 +48,27 @@ def test_turn_wraps_and_dwell_counts_pans():
     assert m.turn_s(math.nan, 1.0) == 0.0
     assert m.dwell_s("verify", 3) == 18.0 and m.dwell_s("observe", 0) == 0.5
     assert m.look_around_s(0.0, (-0.6, 0.0, 0.6)) == pytest.approx((0.6 + 0.6 + 0.6) / 0.8 + 1.5)
+
+
+def test_look_around_spans_the_room_in_front_of_the_entrance() -> None:
+    """Headings one field of view apart whose images together cover the sweep."""
+    hfov = math.radians(60.0)
+    pans = look_around_pans(hfov)
+    assert pans == pytest.approx((-math.pi / 3, 0.0, math.pi / 3), abs=1e-6)
+    assert max(pans) + hfov / 2 == pytest.approx(math.pi / 2, abs=1e-6)
+    # the paper's room: +-0.6 rad pans are what a 128.75 deg sweep needs
+    assert look_around_pans(hfov, 1.2 + hfov) == pytest.approx((-0.6, 0.0, 0.6), abs=1e-5)
+    full = look_around_pans(hfov, 2 * math.pi)
+    assert len(full) == 6 and bool(np.all(np.diff(full) <= hfov + 1e-6))
+    assert look_around_pans(math.radians(200.0)) == (0.0,)  # one image already spans it
+    with pytest.raises(ValueError):
+        look_around_pans(0.0)
+
+
+def test_start_headings_from_the_scenario() -> None:
+    from services.planner.node import build_handler
+
+    assert build_handler(["--scenario", "paper_fig10"]).mission.look_around_pan_rad == (
+        -0.6, 0.0, 0.6)
+    pans = build_handler(["--scenario", "room_closet"]).mission.look_around_pan_rad
+    assert pans == pytest.approx((-math.pi / 3, 0.0, math.pi / 3), abs=1e-6)

@@ -75,3 +75,24 @@ class MotionModel:
     def leg_turn_allowance_s(self) -> float:
         """Expected turn at the start of a leg whose arrival heading is unknown (pi / 2)."""
         return 0.5 * math.pi / self.yaw_rate_rad_s
+
+
+ENTRANCE_SWEEP_RAD = math.pi
+"""What the start look-around must see: the robot enters through a wall, so the whole room
+lies within +-90 deg of its inward heading (occlusions aside)."""
+
+
+def look_around_pans(hfov_rad: float, sweep_rad: float = ENTRANCE_SWEEP_RAD
+                     ) -> tuple[float, ...]:
+    """Headings (relative to the start heading) whose images together span ``sweep_rad``.
+
+    The fewest equally spaced headings no more than one field of view apart, the outer ones
+    half a field of view inside the sweep's edges: 60 deg hfov, 180 deg -> (-60, 0, 60) deg.
+    """
+    if not (math.isfinite(hfov_rad) and hfov_rad > 0):
+        raise ValueError(f"hfov must be positive and finite, got {hfov_rad!r}")
+    half_span = max(float(sweep_rad) - hfov_rad, 0.0) / 2.0
+    n = math.ceil(2.0 * half_span / hfov_rad - 1e-9) + 1
+    if n == 1:
+        return (0.0,)
+    return tuple(round(-half_span + k * 2.0 * half_span / (n - 1), 6) for k in range(n))
