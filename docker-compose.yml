@@ -1,8 +1,14 @@
 # The stack as containers: a Zenoh router plus one container per service, each running the
 # same `eis service NAME` command as `eis up` does locally (the list is
 # services.bus.schema.SERVICES; tests/test_compose.py checks they agree).
+#   eis access secrets                   # once: deploy/secrets/ (random passwords, git-ignored)
 #   docker compose --profile sim up      # with the PyBullet robot
 #   docker compose --profile real up     # with a real robot's ROS 2 drivers (rmw_zenoh)
+#   eis estop on --auth deploy/secrets --connect tcp/127.0.0.1:7447   # the operator, from the host
+# zenohd requires a password of every session and enforces the access control generated from
+# the topic table (deploy/zenohd.json5 = `eis access config -o deploy/zenohd.json5`; a test
+# regenerates and compares it); each service is a client under its own name, its password a
+# compose secret. The router is published on the host's loopback only.
 name: eis
 
 x-eis: &eis
@@ -10,21 +16,27 @@ x-eis: &eis
   image: eis-testbed:0.1.0
   restart: on-failure
   depends_on: [zenohd]
-  environment:
-    EIS_CONNECT: tcp/zenohd:7447
   volumes:
     - recordings:/app/recordings
 
 services:
   zenohd:
     image: eclipse/zenoh:1.10.2
-    command: ["--listen", "tcp/[::]:7447"]
-    ports: ["7447:7447"]
+    command: ["-c", "/etc/eis/zenohd.json5"]
+    ports: ["127.0.0.1:7447:7447"]
+    volumes:
+      - ./deploy/zenohd.json5:/etc/eis/zenohd.json5:ro
+    secrets: [zenoh_credentials]
     restart: on-failure
 
   recorder:
     <<: *eis
     labels: { eis.service: recorder }
+    environment:
+      EIS_CONNECT: tcp/zenohd:7447
+      EIS_ZENOH_USER: recorder
+      EIS_ZENOH_PASSWORD_FILE: /run/secrets/recorder_password
+    secrets: [recorder_password]
     command: ["service", "recorder", "--connect", "tcp/zenohd:7447",
               "-o", "/app/recordings/compose/recording.mcap"]
 
@@ -32,6 +44,11 @@ services:
     <<: *eis
     profiles: [sim]
     labels: { eis.service: robot_io }
+    environment:
+      EIS_CONNECT: tcp/zenohd:7447
+      EIS_ZENOH_USER: robot_io
+      EIS_ZENOH_PASSWORD_FILE: /run/secrets/robot_io_password
+    secrets: [robot_io_password]
     command: ["service", "robot_io", "--connect", "tcp/zenohd:7447",
               "--backend", "pybullet", "--scenario", "${EIS_SCENARIO:-paper_fig10}",
               "--clock", "realtime"]
@@ -45,9 +62,14 @@ services:
               "--clock", "realtime"]
     # the robot's ROS 2 drivers (services/robot_io/ros2_config.py ENV_DOC lists every
     # variable): rmw_zenoh on ROS_DOMAIN_ID=1 (our contract stays on domain 0; same names
-    # such as /scan would mix otherwise), or EIS_ROS2_NAMESPACE, or EIS_ROS2_KEY_FORMAT=bridge
+    # such as /scan would mix otherwise), or EIS_ROS2_NAMESPACE, or EIS_ROS2_KEY_FORMAT=bridge.
+    # The robot's link keeps its own settings and has no credentials: with zenohd requiring
+    # them, EIS_ROS2_CONNECT must name the robot's own Zenoh router, not zenohd.
+    secrets: [robot_io_password]
     environment:
       EIS_CONNECT: tcp/zenohd:7447
+      EIS_ZENOH_USER: robot_io
+      EIS_ZENOH_PASSWORD_FILE: /run/secrets/robot_io_password
       EIS_ROS2_CONNECT: ${EIS_ROS2_CONNECT:-tcp/zenohd:7447}
       EIS_ROS2_KEY_FORMAT: ${EIS_ROS2_KEY_FORMAT:-rmw_zenoh}
       EIS_ROS2_DOMAIN: ${EIS_ROS2_DOMAIN:-1}
@@ -67,21 +89,45 @@ services:
   mapper:
     <<: *eis
     labels: { eis.service: mapper }
+    environment:
+      EIS_CONNECT: tcp/zenohd:7447
+      EIS_ZENOH_USER: mapper
+      EIS_ZENOH_PASSWORD_FILE: /run/secrets/mapper_password
+    secrets: [mapper_password]
     command: ["service", "mapper", "--connect", "tcp/zenohd:7447",
               "--scenario", "${EIS_SCENARIO:-paper_fig10}"]
 
   perception:
     <<: *eis
     labels: { eis.service: perception }
+    environment:
+      EIS_CONNECT: tcp/zenohd:7447
+      EIS_ZENOH_USER: perception
+      EIS_ZENOH_PASSWORD_FILE: /run/secrets/perception_password
+    secrets: [perception_password]
     command: ["service", "perception", "--connect", "tcp/zenohd:7447",
               "--scenario", "${EIS_SCENARIO:-paper_fig10}"]
 
   planner:
     <<: *eis
     labels: { eis.service: planner }
+    environment:
+      EIS_CONNECT: tcp/zenohd:7447
+      EIS_ZENOH_USER: planner
+      EIS_ZENOH_PASSWORD_FILE: /run/secrets/planner_password
+    secrets: [planner_password]
     command: ["service", "planner", "--connect", "tcp/zenohd:7447",
               "--scenario", "${EIS_SCENARIO:-paper_fig10}", "--loss", "${EIS_LOSS:-none}",
               "--clock", "realtime"]
 
 volumes:
   recordings:
+
+# written by `eis access secrets` (deploy/secrets/ is git-ignored; files mode 0600)
+secrets:
+  zenoh_credentials: { file: ./deploy/secrets/credentials.txt }
+  recorder_password: { file: ./deploy/secrets/recorder.password }
+  robot_io_password: { file: ./deploy/secrets/robot_io.password }
+  mapper_password: { file: ./deploy/secrets/mapper.password }
+  perception_password: { file: ./deploy/secrets/perception.password }
+  planner_password: { file: ./deploy/secrets/planner.password }

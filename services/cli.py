@@ -10,6 +10,7 @@ import importlib
 import sys
 
 from services.bus.schema import SERVICES
+from services.launch.processes import die_with_parent
 
 # subcommand -> module whose main(argv) implements it
 COMMANDS: dict[str, str] = {
@@ -22,6 +23,8 @@ COMMANDS: dict[str, str] = {
     "calibrate": "services.perception.calibrate",
     "scenario": "services.scenario_cli",
     "bench": "services.bench.main",
+    "estop": "services.launch.estop",
+    "access": "services.launch.credentials",
 }
 
 # `eis service NAME` -> the node module of that service
@@ -40,6 +43,8 @@ commands:
   calibrate   build the perception appearance models from the simulator
   scenario    write a generated room as a scenario file, list or show scenarios
   bench       run many rooms against the oracle and greedy baselines (eis bench rooms)
+  estop       set or release the robot's e-stop as the operator (eis estop on|off)
+  access      the bus's credentials and the hub's access control (eis access secrets|config)
 
 'eis COMMAND --help' explains each one.
 """
@@ -52,6 +57,7 @@ def _run(module_name: str, argv: list[str]) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Dispatch ``eis COMMAND ...``."""
+    die_with_parent()  # a child of `eis up` dies with it (a no-op otherwise)
     args = list(sys.argv[1:] if argv is None else argv)
     if not args or args[0] in ("-h", "--help", "help"):
         print(USAGE)

@@ -74,3 +74,47 @@ def test_cli_commands_exist() -> None:
     for module in [*COMMANDS.values(), *SERVICE_MODULES.values()]:
         spec = importlib.util.find_spec(module)
         assert spec is not None, f"{module} is missing"
+
+
+def test_router_config_is_generated_from_the_schema(compose: dict) -> None:
+    """deploy/zenohd.json5 is what `eis access config` makes from the topic table now."""
+    from services.bus import access
+    from services.launch.credentials import COMPOSE_CONFIG, COMPOSE_HEADER
+
+    committed = (ROOT / COMPOSE_CONFIG).read_text()
+    assert committed == access.to_json5(access.compose_router_config(), COMPOSE_HEADER), (
+        "deploy/zenohd.json5 is stale: run `eis access config -o deploy/zenohd.json5`")
+    out = subprocess.run([sys.executable, "-m", "services.cli", "access", "config"],
+                         capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert out.returncode == 0 and out.stdout == committed
+    zenohd = compose["services"]["zenohd"]
+    config_path = zenohd["command"][zenohd["command"].index("-c") + 1]
+    assert f"./{COMPOSE_CONFIG}:{config_path}:ro" in zenohd["volumes"]
+
+
+def test_zenohd_requires_auth_and_is_published_on_loopback_only(compose: dict) -> None:
+    from services.bus import access
+
+    zenohd = compose["services"]["zenohd"]
+    assert all(str(p).startswith("127.0.0.1:") for p in zenohd.get("ports", [])), zenohd["ports"]
+    assert "--listen" not in zenohd["command"]  # endpoints and auth come from the config only
+    config = access.compose_router_config()
+    assert config["access_control"]["default_permission"] == "deny"
+    secret = Path(config["transport"]["auth"]["usrpwd"]["dictionary_file"]).name
+    assert secret in zenohd["secrets"]
+    assert compose["secrets"][secret]["file"] == "./deploy/secrets/credentials.txt"
+
+
+def test_each_container_is_its_own_identity(compose: dict) -> None:
+    """Each service logs in under its own name with its own secret; none is committed."""
+    for name, svc in _project_services(compose).items():
+        identity = svc["labels"]["eis.service"]
+        env = svc["environment"]
+        assert env["EIS_ZENOH_USER"] == identity, name
+        assert env["EIS_CONNECT"] == "tcp/zenohd:7447", name
+        secret = f"{identity}_password"
+        assert svc["secrets"] == [secret], name
+        assert env["EIS_ZENOH_PASSWORD_FILE"] == f"/run/secrets/{secret}", name
+        assert compose["secrets"][secret]["file"] == f"./deploy/secrets/{identity}.password"
+        assert not any("PASSWORD" in k and not k.endswith("_FILE") for k in env), name
+    assert "deploy/secrets/" in (ROOT / ".gitignore").read_text().splitlines()

@@ -9,7 +9,9 @@ topic with its size and error, counted, and dropped.
 
 The default session is an embedded peer without multicast, listening on an ephemeral loopback
 port and connecting to one hub endpoint (``tcp/127.0.0.1:7447``); ``connect`` or the
-``ZENOH_CONFIG`` environment variable (a JSON5 file) selects a router instead.
+``ZENOH_CONFIG`` environment variable (a JSON5 file) selects a router instead. A session with
+credentials (``EIS_ZENOH_USER`` and ``EIS_ZENOH_PASSWORD_FILE``) is a client of the hub
+instead, so that every message passes the hub's access control (``services.bus.access``).
 """
 
 from __future__ import annotations
@@ -42,23 +44,36 @@ ALIVE_PREFIX = "eis/@alive"
 
 @dataclass(frozen=True)
 class BusConfig:
-    """Where a session connects and how it is addressed."""
+    """Where a session connects, how it is addressed, and who it is.
+
+    With ``user`` (and its ``password_file``) the session is a client of the hub: a peer
+    would also link to other peers directly, past the hub's access control.
+    """
 
     connect: tuple[str, ...] = (DEFAULT_HUB,)
     listen: tuple[str, ...] = ("tcp/127.0.0.1:0",)
     mode: str = "peer"
     domain_id: int = 0
     config_file: str | None = None
+    user: str | None = None
+    password_file: str | None = None
+    # a client waits this long for the hub (compose starts every container at once)
+    connect_timeout_ms: int = 10_000
 
     @classmethod
     def from_env(cls, connect: str | None = None, domain_id: int | None = None) -> BusConfig:
-        """Config from CLI flags, then ``ZENOH_CONFIG`` / ``EIS_CONNECT`` / ``ROS_DOMAIN_ID``."""
+        """Config from CLI flags, then ``ZENOH_CONFIG`` / ``EIS_CONNECT`` / ``ROS_DOMAIN_ID``
+        and the credentials ``EIS_ZENOH_USER`` / ``EIS_ZENOH_PASSWORD_FILE``."""
         endpoint = connect or os.environ.get("EIS_CONNECT") or DEFAULT_HUB
         domain = domain_id if domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID", 0))
+        user = os.environ.get("EIS_ZENOH_USER") or None
         return cls(
             connect=tuple(e for e in endpoint.split(",") if e),
+            mode="client" if user else "peer",
             domain_id=domain,
             config_file=os.environ.get("ZENOH_CONFIG") or None,
+            user=user,
+            password_file=os.environ.get("EIS_ZENOH_PASSWORD_FILE") or None,
         )
 
     def hub(self, endpoint: str) -> BusConfig:
@@ -66,15 +81,36 @@ class BusConfig:
         return BusConfig(connect=(), listen=(endpoint,), mode="router", domain_id=self.domain_id)
 
     def zenoh_config(self) -> zenoh.Config:
-        """The Zenoh configuration object for this session."""
+        """The Zenoh configuration object for this session.
+
+        ValueError if a user is named without a readable, non-empty password file.
+        """
         if self.config_file:
             return zenoh.Config.from_file(self.config_file)
         conf = zenoh.Config()
         conf.insert_json5("mode", json.dumps(self.mode))
         conf.insert_json5("scouting/multicast/enabled", "false")
-        conf.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
+        if self.mode == "client":
+            conf.insert_json5("connect/timeout_ms", json.dumps(self.connect_timeout_ms))
+        else:
+            conf.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
         conf.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
+        if self.user:
+            auth = {"user": self.user, "password": self._password()}
+            conf.insert_json5("transport/auth/usrpwd", json.dumps(auth))
         return conf
+
+    def _password(self) -> str:
+        if not self.password_file:
+            raise ValueError(f"user {self.user!r} has no password file (EIS_ZENOH_PASSWORD_FILE)")
+        try:
+            with open(self.password_file, encoding="utf-8") as f:
+                password = f.read().strip()
+        except OSError as exc:
+            raise ValueError(f"cannot read the password of {self.user!r}: {exc}") from None
+        if not password:
+            raise ValueError(f"the password file of {self.user!r} is empty: {self.password_file}")
+        return password
 
 
 def data_key(domain_id: int, topic_name: str, type_name: str) -> str:
@@ -153,6 +189,10 @@ class Publisher:
         payload = codec.encode(msg)
         self.publish_raw(payload, source_ts_ns if source_ts_ns is not None else _stamp(msg))
         return payload
+
+    def matched(self) -> bool:
+        """Whether Zenoh knows a subscriber of this key now (a put with none is dropped)."""
+        return bool(self._pub.matching_status.matching)
 
     def publish_raw(self, payload: bytes, source_ts_ns: int) -> None:
         """Send an already encoded payload (replay)."""

@@ -4,8 +4,17 @@ Starts the Zenoh hub (``eis hub``), the recorder, robot_io, mapper, perception a
 (the list is ``services.bus.schema.SERVICES``, shared with docker-compose.yml), streams their
 logs with a ``[name]`` prefix, follows the mission on the bus, and when the planner publishes
 ``/summary`` writes ``DIR/summary.json`` and ``DIR/summary.png`` beside ``DIR/recording.mcap``,
-stops every process and exits 0. If a service dies first, it stops the rest and exits 1,
-naming the service and its last log lines.
+stops every process and exits 0. If a service dies first, it e-stops the robot (as the
+operator), stops robot_io, then the rest, and exits 1, naming the service and its last log
+lines; a timeout or an interruption e-stops the robot too.
+
+Trust: each run gets fresh random credentials for every identity (``OUT/access/``, mode 0700,
+passwords 0600, deleted at the end) and a hub config whose access control comes from the
+topic table (``services.bus.access``); each service is the hub's client under its own name,
+and ``eis up`` itself follows the mission as the operator (``eis estop on --auth
+OUT/access`` works during the run). ``--no-auth`` runs the open stack of peers instead.
+Children die with ``eis up``, kill -9 included (``services.launch.processes``). Values that
+make no sense (a negative deadline, port or seed, a zero timeout) are refused, exit 2.
 
 Inputs: ``/summary``, ``/planner/plan``, ``/robot/status`` (for progress). Outputs: files.
 """
@@ -16,41 +25,93 @@ import argparse
 import datetime as dt
 import json
 import logging
+import math
 import socket
 import sys
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import NoReturn
 
-from services.bus import codec, schema
+from services.bus import access, codec, schema
 from services.bus.lifecycle import setup_logging, stop_on_signals
-from services.bus.zenoh_bus import Bus, BusConfig, Inbox
-from services.launch.processes import ServiceProcess, first_dead, stop_all, wait_until
+from services.bus.limits import grid_problem
+from services.bus.summary_check import summary_json_problem
+from services.bus.zenoh_bus import Bus, BusConfig, Inbox, Publisher
+from services.launch import credentials
+from services.launch.estop import ENDPOINT_FILE
+from services.launch.processes import Reaper, ServiceProcess, first_dead, stop_all, wait_until
 from services.launch.summary_files import write_summary_files
 
 log = logging.getLogger("up")
 
 LOSSES = ("none", "soft", "hard")
 PLANNERS = ("eis", "greedy")
+# what eis up follows (as the operator): progress lines, the map and the summary
+FOLLOWED = (schema.SUMMARY, schema.PLAN, schema.ROBOT_STATUS, schema.MAP)
+ESTOP_MATCH_S = 1.0  # how long a failing launcher waits for robot_io's e-stop subscriber
+ESTOP_HALT_S = 0.5  # what robot_io gets to halt on the e-stop before it is stopped
+
+
+class _OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (and exit code 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _number(kind: type, low: float, low_ok: bool, what: str) -> Callable[[str], float]:
+    """An argparse type: a finite ``kind`` above ``low`` (or equal to it if ``low_ok``)."""
+
+    def parse(text: str) -> float:
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+        if not math.isfinite(value) or value < low or (value == low and not low_ok):
+            raise argparse.ArgumentTypeError(f"must be {what}, not {text}")
+        return value
+
+    return parse
+
+
+POSITIVE_S = _number(float, 0.0, False, "a positive number of seconds")
+POSITIVE_HZ = _number(float, 0.0, False, "a positive rate in Hz")
+NON_NEGATIVE_HZ = _number(float, 0.0, True, "a rate >= 0 Hz")
+SEED = _number(int, 0, True, "an integer >= 0")
+
+
+def _port(text: str) -> int:
+    port = _number(int, 0, True, "a port in 0..65535")(text)
+    if port > 65535:
+        raise argparse.ArgumentTypeError(f"must be a port in 0..65535, not {text}")
+    return int(port)
 
 
 def parse_args(argv: list[str]) -> argparse.Namespace:
-    """The flags of ``eis up`` (ARCHITECTURE.md, Command line)."""
-    p = argparse.ArgumentParser(prog="eis up", description=__doc__.split("\n\n")[0])
+    """The flags of ``eis up`` (ARCHITECTURE.md, Command line); bad values exit 2."""
+    p = _OneLineParser(prog="eis up", description=__doc__.split("\n\n")[0])
     p.add_argument("--scenario", default="paper_fig10", help="scenario name or TOML path")
     p.add_argument("--loss", choices=LOSSES, default="none", help="deadline loss L1/L2/L3")
-    p.add_argument("--t-limit", type=float, default=None, help="deadline t_limit in s")
+    p.add_argument("--t-limit", type=POSITIVE_S, default=None, help="deadline t_limit in s")
     p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
     p.add_argument("--planner", choices=PLANNERS, default="eis",
                    help="eis: the paper's planner; greedy: nearest candidate/frontier baseline")
     p.add_argument("--backend", choices=("pybullet", "ros2"), default="pybullet")
-    p.add_argument("--seed", type=int, default=None, help="seed (default: the scenario's)")
+    p.add_argument("--seed", type=SEED, default=None, help="seed (default: the scenario's)")
     p.add_argument("--out", type=Path, default=None, help="output folder")
-    p.add_argument("--port", type=int, default=7447, help="hub port on 127.0.0.1 (0: any free)")
-    p.add_argument("--timeout-s", type=float, default=1800.0, help="wall-time limit")
+    p.add_argument("--port", type=_port, default=7447,
+                   help="hub port on 127.0.0.1 (0: any free)")
+    p.add_argument("--timeout-s", type=POSITIVE_S, default=1800.0, help="wall-time limit")
     p.add_argument("--quiet", action="store_true", help="do not stream the services' logs")
-    p.add_argument("--lrf-hz", type=float, default=None, help="simulated LRF rate override")
-    p.add_argument("--camera-walking-hz", type=float, default=None,
+    p.add_argument("--lrf-hz", type=POSITIVE_HZ, default=None,
+                   help="simulated LRF rate override")
+    p.add_argument("--camera-walking-hz", type=NON_NEGATIVE_HZ, default=None,
                    help="simulated camera rate while walking (0: only when observing)")
+    p.add_argument("--no-auth", action="store_true",
+                   help="no credentials nor access control: the open stack of peers "
+                        "(to measure or debug; anyone on the host can then drive the robot)")
     return p.parse_args(argv)
 
 
@@ -115,6 +176,54 @@ def progress_line(received: object) -> str | None:
     return None
 
 
+@dataclass(frozen=True)
+class Trust:
+    """Who each process is on this run's bus: credentials and the hub's config (or none)."""
+
+    endpoint: str
+    domain_id: int
+    creds: credentials.Credentials | None = None  # None: --no-auth
+    hub_config: Path | None = None
+
+    @classmethod
+    def make(cls, directory: Path, endpoint: str, auth: bool) -> Trust:
+        """Fresh credentials and hub config in ``directory`` (nothing with ``auth`` off)."""
+        domain_id = BusConfig.from_env(connect=endpoint).domain_id
+        if not auth:
+            return cls(endpoint, domain_id)
+        creds = credentials.generate(directory.resolve())
+        hub_config = creds.directory / "hub.json5"
+        config = access.router_config([endpoint], str(creds.dictionary_file), domain_id)
+        hub_config.write_text(access.to_json5(config, "the hub of one `eis up` run"))
+        (creds.directory / ENDPOINT_FILE).write_text(endpoint + "\n")
+        return cls(endpoint, domain_id, creds, hub_config)
+
+    def hub_argv(self) -> list[str]:
+        """The ``eis`` arguments of the hub."""
+        if self.hub_config is None:
+            return ["hub", "--listen", self.endpoint]
+        return ["hub", "--config", str(self.hub_config)]
+
+    def env(self, identity: str | None) -> dict[str, str]:
+        """The environment of a child whose bus session is ``identity`` (None: the hub)."""
+        env = {"EIS_CONNECT": self.endpoint, "EIS_ZENOH_USER": "", "EIS_ZENOH_PASSWORD_FILE": ""}
+        if self.creds is not None and identity is not None:
+            env |= {**self.creds.env(identity), "ZENOH_CONFIG": ""}  # a user's file would bypass
+        return env
+
+    def bus_config(self, identity: str) -> BusConfig:
+        """The launcher's own session, as ``identity``."""
+        if self.creds is None:
+            return BusConfig(connect=(self.endpoint,), domain_id=self.domain_id)
+        return BusConfig(connect=(self.endpoint,), mode="client", domain_id=self.domain_id,
+                         user=identity, password_file=str(self.creds.password_file(identity)))
+
+    def close(self) -> None:
+        """Delete the passwords (the hub config stays, for the record)."""
+        if self.creds is not None:
+            self.creds.remove_secrets()
+
+
 def run(args: argparse.Namespace) -> int:
     """Start the stack, follow the mission, stop everything; the exit code of ``eis up``."""
     stop = stop_on_signals()
@@ -125,28 +234,33 @@ def run(args: argparse.Namespace) -> int:
         log.error("port %d is in use (another hub?): pass --port 0 for a free one", port)
         return 1
     endpoint = f"tcp/127.0.0.1:{port}"
-    env = {"EIS_CONNECT": endpoint}
+    trust = Trust.make(out_dir / "access", endpoint, auth=not args.no_auth)
     out = sys.stdout if not args.quiet else open("/dev/null", "w")  # noqa: SIM115
-    procs = [ServiceProcess("hub", ["hub", "--listen", endpoint], env=env, out=out)]
+    reaper = Reaper()
+    procs = [ServiceProcess("hub", trust.hub_argv(), env=trust.env(None), out=out,
+                            reaper=reaper)]
     try:
         if not wait_until(lambda: port_open(port) or procs[0].returncode is not None, 20):
             return _failed(procs, procs[0], "the hub did not start listening")
-        with Bus(BusConfig(connect=(endpoint,)), "launcher") as bus:
-            inbox = Inbox(bus, (schema.SUMMARY, schema.PLAN, schema.ROBOT_STATUS, schema.MAP))
+        with Bus(trust.bus_config(schema.OPERATOR), "launcher") as bus:
+            inbox = Inbox(bus, FOLLOWED)
+            estop = bus.publisher(schema.ESTOP)  # declared now: matched when it is needed
             for name in schema.SERVICES:
-                procs.append(
-                    ServiceProcess(name, service_argv(name, args, out_dir), env=env, out=out)
-                )
+                procs.append(ServiceProcess(name, service_argv(name, args, out_dir),
+                                            env=trust.env(name), out=out, reaper=reaper))
                 if name == "recorder" and bus.wait_for_nodes(["recorder"], 30, stop):
                     dead = first_dead(procs)
                     return _failed(procs, dead or procs[-1], "the recorder did not come up")
             log.info("stack up on %s; mission on %s, loss %s", endpoint, args.scenario, args.loss)
+            if trust.creds is not None:
+                log.info("e-stop: eis estop on --auth %s", trust.creds.directory)
             latest: dict[str, object] = {}
             summary = _follow(procs, inbox, stop, args.timeout_s, latest)
             if isinstance(summary, ServiceProcess):
-                return _failed(procs, summary, "it exited before the summary")
+                return _failed(procs, summary, "it exited before the summary", estop)
             if summary is None:
                 log.error("no summary: %s", "interrupted" if stop.is_set() else "timed out")
+                halt_robot(procs, estop)
                 stop_all(procs)
                 return 1
             time.sleep(0.5)  # let the recorder take the last messages
@@ -161,8 +275,30 @@ def run(args: argparse.Namespace) -> int:
         return 0
     finally:
         stop_all(procs)
+        reaper.close()
+        trust.close()
         if out is not sys.stdout:
             out.close()
+
+
+def halt_robot(procs: list[ServiceProcess], estop: Publisher | None) -> bool:
+    """Before anything else stops: e-stop the robot, give it time to halt, stop robot_io.
+
+    Returns whether the e-stop was sent (robot_io running and subscribed).
+    """
+    robot = next((p for p in procs if p.name == "robot_io"), None)
+    if robot is None or robot.returncode is not None:
+        return False
+    sent = estop is not None and wait_until(estop.matched, ESTOP_MATCH_S)
+    if sent:
+        assert estop is not None
+        estop.publish(codec.make(schema.ESTOP.type, data=True), time.time_ns())
+        log.warning("e-stop sent to robot_io")
+        time.sleep(ESTOP_HALT_S)
+    else:
+        log.error("could not e-stop robot_io (no subscriber): stopping it")
+    robot.stop()
+    return sent
 
 
 def _follow(
@@ -177,12 +313,19 @@ def _follow(
     ``latest`` keeps the newest message per topic (the map for the summary files).
     """
     deadline = time.monotonic() + timeout_s
+    refused: dict[str, int] = {}  # reason -> count, each reason logged once
     while time.monotonic() < deadline and not stop.is_set():  # type: ignore[attr-defined]
         dead = first_dead(procs)
         if dead is not None:
             return dead
         received = inbox.get(timeout_s=0.2)
         if received is None:
+            continue
+        problem = _unusable(received)
+        if problem:
+            if problem not in refused:
+                log.error("ignoring a %s that cannot be used: %s", received.topic.name, problem)
+            refused[problem] = refused.get(problem, 0) + 1
             continue
         latest[received.topic.name] = received.msg
         if received.topic is schema.SUMMARY:
@@ -193,8 +336,22 @@ def _follow(
     return None
 
 
-def _failed(procs: list[ServiceProcess], dead: ServiceProcess, why: str) -> int:
+def _unusable(received: object) -> str | None:
+    """Why a followed message cannot be used (a /summary that is not a summary, a /map that
+    is not a map: the summary files would crash on them), or None."""
+    topic, msg = received.topic, received.msg  # type: ignore[attr-defined]
+    if topic is schema.SUMMARY:
+        return summary_json_problem(msg.json)
+    if topic is schema.MAP:
+        return grid_problem(msg)
+    return None
+
+
+def _failed(
+    procs: list[ServiceProcess], dead: ServiceProcess, why: str, estop: Publisher | None = None
+) -> int:
     code = dead.returncode
+    halt_robot(procs, estop)
     stop_all(procs)
     tail = "\n".join(f"    {line}" for line in dead.tail) or "    (no output)"
     print(

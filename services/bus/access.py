@@ -1,0 +1,140 @@
+"""Who may do what on the bus: the hub's authentication and access control, made from the schema.
+
+Pure: the topic table (``services.bus.schema``) in, Zenoh config dicts and JSON5 text out; the
+launcher (``eis up``) and compose (``deploy/zenohd.json5``, ``eis access config``) both use it.
+
+Mechanism: Zenoh's own user/password authentication (``transport.auth.usrpwd``: the hub holds
+a ``user:password`` dictionary file, each session its own user and password) and the hub's
+``access_control`` with ``default_permission: deny``, one ACL subject per username. Why
+user/password and not mutual TLS: per-run credentials are one random string per identity
+(no CA, certificates or expiry to manage, nothing to install), zenohd reads the same
+dictionary from a compose secret, the ACL subjects are the usernames, and the stack's links
+are loopback or a compose network, where TLS's encryption would only cost time on 1.2 MB
+images. The handshake proves the password without sending it; a deployment whose links leave
+the machine should add TLS links, and its ACL subjects could then be certificate names.
+
+Every authenticated session is a *client* of the hub, so every message passes the hub's ACL.
+Peers link to each other directly by gossip and those links bypass the hub: measured with
+zenoh 1.10.2 (a router with an ACL, peers "alice" and "bob"): without authentication alice's
+put on a key the ACL denies her reached bob over their direct link; with authentication the
+peers did not link to each other and nothing reached bob at all, even allowed puts; as clients,
+the allowed put arrived and the denied one did not, and a session without (or with a wrong)
+password could not open. Per-peer ACLs would need every peer to hold every password (to check
+the others), so one leaked service would be every service.
+
+Rules of an identity (its username), on keys of ``domain_id``:
+
+- ``put`` (ingress) on ``<domain>/<topic>/<its DDS type>/*`` of each topic it owns: nobody else
+  can publish a topic, nor the owner another type on it;
+- ``declare_subscriber`` (egress) on its own topics (``<domain>/<topic>/**``), so the hub may
+  tell a publisher that someone listens (matching status);
+- ``declare_subscriber`` (ingress) and ``put`` (egress) on ``<domain>/<topic>/**`` of each topic
+  it reads;
+- ``liveliness_token`` (ingress) on its own ``eis/@alive/<domain>/<identity>`` only (no one can
+  pretend another node is alive); ``liveliness_token`` (egress), ``liveliness_query`` and
+  ``declare_liveliness_subscriber`` (ingress) on ``eis/@alive/<domain>/*`` (waiting for nodes).
+
+Anything else, by anyone (a session without credentials included), is denied.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+from services.bus import codec, schema
+from services.bus.zenoh_bus import ALIVE_PREFIX
+
+# compose: the router listens inside its container; the dictionary is a compose secret
+COMPOSE_LISTEN = ("tcp/[::]:7447",)
+COMPOSE_DICTIONARY_FILE = "/run/secrets/zenoh_credentials"
+
+
+def data_keys(topic: schema.Topic, domain_id: int) -> str:
+    """Every key of ``topic``: what its subscribers declare and what reaches them."""
+    return f"{domain_id}/{topic.key_name}/**"
+
+
+def put_key(topic: schema.Topic, domain_id: int) -> str:
+    """The keys a topic's owner may put on: its topic and type, any type hash."""
+    return f"{domain_id}/{topic.key_name}/{codec.dds_type_name(topic.type)}/*"
+
+
+def _rule(rule_id: str, messages: Sequence[str], flow: str, keys: Iterable[str]) -> dict:
+    return {"id": rule_id, "permission": "allow", "flows": [flow], "messages": list(messages),
+            "key_exprs": sorted(set(keys))}
+
+
+def identity_rules(identity: str, domain_id: int = 0) -> list[dict[str, Any]]:
+    """The allow rules of one identity (see the module docstring); empty lists are left out."""
+    owned, read = schema.owned_by(identity), schema.read_by(identity)
+    alive_all = f"{ALIVE_PREFIX}/{domain_id}/*"
+    rules = [
+        _rule(f"{identity}/put", ["put"], "ingress", (put_key(t, domain_id) for t in owned)),
+        _rule(f"{identity}/matching", ["declare_subscriber"], "egress",
+              (data_keys(t, domain_id) for t in owned)),
+        _rule(f"{identity}/subscribe", ["declare_subscriber"], "ingress",
+              (data_keys(t, domain_id) for t in read)),
+        _rule(f"{identity}/receive", ["put"], "egress", (data_keys(t, domain_id) for t in read)),
+        _rule(f"{identity}/alive", ["liveliness_token"], "ingress",
+              [f"{ALIVE_PREFIX}/{domain_id}/{identity}"]),
+        _rule(f"{identity}/see-alive", ["liveliness_token"], "egress", [alive_all]),
+        _rule(f"{identity}/ask-alive", ["liveliness_query", "declare_liveliness_subscriber"],
+              "ingress", [alive_all]),
+    ]
+    return [r for r in rules if r["key_exprs"]]
+
+
+def access_control(domain_id: int = 0, identities: Sequence[str] = schema.IDENTITIES) -> dict:
+    """The hub's ``access_control`` section: deny by default, each identity's rules allowed."""
+    rules: list[dict[str, Any]] = []
+    policies: list[dict[str, Any]] = []
+    for identity in identities:
+        own = identity_rules(identity, domain_id)
+        rules += own
+        policies.append({"id": identity, "subjects": [identity],
+                         "rules": [r["id"] for r in own]})
+    return {
+        "enabled": True,
+        "default_permission": "deny",
+        "rules": rules,
+        "subjects": [{"id": identity, "usernames": [identity]} for identity in identities],
+        "policies": policies,
+    }
+
+
+def router_config(listen: Sequence[str], dictionary_file: str, domain_id: int = 0) -> dict:
+    """A complete hub (Zenoh router) config: listen, require a password, enforce the ACL.
+
+    Scouting is off: no multicast, and no gossip that would tell sessions about each other.
+    """
+    return {
+        "mode": "router",
+        "listen": {"endpoints": list(listen)},
+        "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+        "transport": {"auth": {"usrpwd": {"dictionary_file": dictionary_file}}},
+        "access_control": access_control(domain_id),
+    }
+
+
+def compose_router_config() -> dict:
+    """The zenohd config of docker-compose.yml (``deploy/zenohd.json5``)."""
+    return router_config(COMPOSE_LISTEN, COMPOSE_DICTIONARY_FILE)
+
+
+def to_json5(config: Mapping[str, Any], header: str = "") -> str:
+    """``config`` as JSON5 text (plain JSON, with ``header`` as leading comment lines)."""
+    comment = "".join(f"// {line}".rstrip() + "\n" for line in header.splitlines())
+    return comment + json.dumps(config, indent=2) + "\n"
+
+
+def dictionary(passwords: Mapping[str, str]) -> str:
+    """The hub's ``user:password`` dictionary file; ValueError for a name it cannot hold."""
+    lines = []
+    for user, password in passwords.items():
+        for what, text in (("name", user), ("password", password)):
+            if not text or any(c in text for c in ":\n\r"):
+                raise ValueError(f"the {what} of user {user!r} is empty or holds ':' or a newline")
+        lines.append(f"{user}:{password}\n")
+    return "".join(lines)
