@@ -16,6 +16,8 @@ import numpy as np
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from services.bus.limits import max_payload_bytes
+
 MSG_DIR = Path(__file__).with_name("msg")
 CUSTOM_PACKAGE = "eis_msgs"
 
@@ -123,7 +125,15 @@ def encode(msg: Any) -> bytes:
 
 
 def decode(payload: bytes | bytearray | memoryview, type_name: str) -> Any:
-    """Decode CDR bytes of ``type_name``; any failure becomes a :class:`CodecError`."""
+    """Decode CDR bytes of ``type_name``; any failure becomes a :class:`CodecError`.
+
+    A payload larger than the type's bound (:func:`limits.max_payload_bytes`) is refused
+    before it is copied or parsed: a 50 MB blob on a scan topic costs nothing but its count.
+    """
+    limit = max_payload_bytes(type_name)
+    if len(payload) > limit:
+        raise CodecError(f"{type_name}: payload of {len(payload)} bytes exceeds the "
+                         f"{limit} bytes allowed for this type")
     data = bytes(payload)
     if len(data) < 4:
         raise CodecError(f"{type_name}: payload of {len(data)} bytes is shorter than a header")

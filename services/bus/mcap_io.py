@@ -4,7 +4,10 @@ Layout, as rosbag2 writes it, so Foxglove, ``ros2 bag`` and ``rosbags`` open our
 ``ros2``; one schema per message type, name ``pkg/msg/Type``, encoding ``ros2msg``, data the
 concatenated ``.msg`` text (:func:`codec.msgdef`); one channel per topic, topic the ROS name
 (``/scan``), message encoding ``cdr``, metadata ``offered_qos_profiles`` and
-``topic_type_hash``; log_time = receive time (ns), publish_time = source stamp (ns).
+``topic_type_hash``; log_time = receive time (ns), publish_time = source stamp (ns). A message
+whose publisher is known (the GID of rmw_zenoh's attachment) goes to the channel of its
+(topic, publisher), whose metadata also holds ``publisher_gid``: a topic written by two
+publishers has two channels (MCAP and rosbag2 readers merge them by topic).
 
 Chunks are zstd-compressed and closed when they hold :data:`CHUNK_SIZE_BYTES` of messages or
 span :data:`CHUNK_SPAN_NS` of log time, whichever comes first, and the file is flushed after
@@ -113,7 +116,7 @@ class McapRecordingWriter:
         self._chunk_size_bytes = chunk_size_bytes
         self._chunk_span_ns = chunk_span_ns
         self._schema_ids: dict[str, int] = {}
-        self._channel_ids: dict[str, int] = {}
+        self._channel_ids: dict[tuple[str, str], int] = {}
         self._chunk_bytes = 0
         self._chunk_start_ns: int | None = None
         self._closed = False
@@ -141,10 +144,12 @@ class McapRecordingWriter:
         log_time_ns: int,
         publish_time_ns: int,
         sequence: int = 0,
+        publisher: str = "",
     ) -> None:
         """Append one message; ValueError (nothing written) on a closed writer or bad input.
 
-        ``sequence`` is stored modulo 2**32 (MCAP's field is 32 bits).
+        ``sequence`` is stored modulo 2**32 (MCAP's field is 32 bits); ``publisher`` (e.g. the
+        hex GID) selects the topic's channel of that publisher ("" = unknown).
         """
         if self._closed:
             raise ValueError(f"{self.path}: write after close")
@@ -157,7 +162,7 @@ class McapRecordingWriter:
                 raise ValueError(f"{topic.name}: {name}={value!r} is not an uint64 of ns")
         if isinstance(sequence, bool) or not isinstance(sequence, int):
             raise ValueError(f"{topic.name}: sequence={sequence!r} is not an int")
-        channel_id = self._channel_id(topic)
+        channel_id = self._channel_id(topic, publisher)
         data = bytes(payload)
         self._mcap.add_message(
             channel_id,
@@ -177,9 +182,10 @@ class McapRecordingWriter:
         ):
             self.flush()
 
-    def _channel_id(self, topic: Topic) -> int:
-        if topic.name in self._channel_ids:
-            return self._channel_ids[topic.name]
+    def _channel_id(self, topic: Topic, publisher: str = "") -> int:
+        key = (topic.name, publisher)
+        if key in self._channel_ids:
+            return self._channel_ids[key]
         try:
             definition = codec.msgdef(topic.type)
             type_hash = codec.type_hash(topic.type)
@@ -189,16 +195,16 @@ class McapRecordingWriter:
             self._schema_ids[topic.type] = self._mcap.register_schema(
                 name=topic.type, encoding=SCHEMA_ENCODING, data=definition.encode()
             )
-        self._channel_ids[topic.name] = self._mcap.register_channel(
+        metadata = {"offered_qos_profiles": qos_profiles_yaml(topic), "topic_type_hash": type_hash}
+        if publisher:
+            metadata["publisher_gid"] = publisher
+        self._channel_ids[key] = self._mcap.register_channel(
             topic=topic.name,
             message_encoding=MESSAGE_ENCODING,
             schema_id=self._schema_ids[topic.type],
-            metadata={
-                "offered_qos_profiles": qos_profiles_yaml(topic),
-                "topic_type_hash": type_hash,
-            },
+            metadata=metadata,
         )
-        return self._channel_ids[topic.name]
+        return self._channel_ids[key]
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """Write an MCAP metadata record (e.g. how each service was started) at once."""
@@ -334,6 +340,54 @@ def recording_info(path: str | os.PathLike[str]) -> RecordingInfo:
             topics=_topic_infos(scan.channels, scan.schemas, scan.counts),
             problem=scan.problem,
         )
+
+
+def rewrite_recording(
+    src: str | os.PathLike[str], dst: str | os.PathLike[str]
+) -> tuple[int, str]:
+    """Write every complete message of ``src`` (which may be cut short: no footer, a
+    truncated chunk) to a new, complete file ``dst``, with the same schemas, channels
+    (and their metadata), message times and sequences, and metadata records.
+
+    Returns (messages written, what was wrong with ``src``: "" if it was complete); a file
+    damaged elsewhere than at its end raises :class:`RecordingError`.
+    """
+    src = Path(src)
+    metadata = read_metadata(src)
+    with _open_recording(src) as stream:
+        header = _read_header(stream, src)
+        scan = _LinearScan(src, stream, os.fstat(stream.fileno()).st_size)
+        with open(dst, "wb") as out:
+            writer = Writer(out, compression=CompressionType.ZSTD)
+            writer.start(profile=header.profile or PROFILE, library=header.library or LIBRARY)
+            ids = _copy_channels(writer, scan)
+            count = 0
+            for channel_id, message in scan.messages():
+                if channel_id not in ids:
+                    continue  # its channel record was lost with the tail
+                writer.add_message(ids[channel_id], log_time=message.log_time,
+                                   data=message.data, publish_time=message.publish_time,
+                                   sequence=message.sequence)
+                count += 1
+            for name, data in metadata.items():
+                writer.add_metadata(name, data)
+            writer.finish()
+    return count, scan.problem
+
+
+def _copy_channels(writer: Writer, scan: _LinearScan) -> dict[int, int]:
+    """Register the scanned schemas and channels with ``writer``: old -> new channel id."""
+    schema_ids: dict[int, int] = {0: 0}
+    for old_id, rec in scan.schemas.items():
+        schema_ids[old_id] = writer.register_schema(rec.name, rec.encoding, rec.data)
+    ids: dict[int, int] = {}
+    for old_id, channel in scan.channels.items():
+        if channel.schema_id in schema_ids:
+            ids[old_id] = writer.register_channel(
+                channel.topic, channel.message_encoding, schema_ids[channel.schema_id],
+                dict(channel.metadata),
+            )
+    return ids
 
 
 def _open_recording(path: Path) -> IO[bytes]:
@@ -726,15 +780,12 @@ def _info_from_summary(path: Path, stream: IO[bytes], size: int, header: Header)
 def _topic_infos(
     channels: dict[int, Channel], schemas: dict[int, Schema], counts: Counter[int]
 ) -> list[TopicInfo]:
-    infos = []
+    """One entry per (topic, type, encoding): the channels of several publishers merged."""
+    infos: dict[tuple[str, str, str], TopicInfo] = {}
     for channel_id, channel in sorted(channels.items(), key=lambda kv: kv[1].topic):
         schema_rec = schemas.get(channel.schema_id)
-        infos.append(
-            TopicInfo(
-                topic=channel.topic,
-                type=schema_rec.name if schema_rec is not None else "",
-                count=counts.get(channel_id, 0),
-                serialization_format=channel.message_encoding,
-            )
-        )
-    return infos
+        type_name = schema_rec.name if schema_rec is not None else ""
+        key = (channel.topic, type_name, channel.message_encoding)
+        info = infos.setdefault(key, TopicInfo(channel.topic, type_name, 0, key[2]))
+        info.count += counts.get(channel_id, 0)
+    return list(infos.values())

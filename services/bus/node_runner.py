@@ -12,6 +12,7 @@ import argparse
 import logging
 import threading
 import time
+from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -55,6 +56,35 @@ class Handler(Protocol):
 
 
 TICK_S = 0.1
+REJECT_LOG_AGAIN_AT = (10, 100, 1000)  # a rejection kind is logged again at these counts
+
+
+class Rejections:
+    """Inputs a service refused, counted per kind (``node.rejected[kind]``).
+
+    The first rejection of each kind on each topic is one error line (and again at the counts
+    of :data:`REJECT_LOG_AGAIN_AT`, so a flood shows), never one line per message.
+    """
+
+    def __init__(self, logger_name: str) -> None:
+        self.counts: Counter[str] = Counter()
+        self._log = logging.getLogger(logger_name)
+        self._logged: set[tuple[str, str]] = set()
+
+    def __getitem__(self, kind: str) -> int:
+        return self.counts[kind]
+
+    def __repr__(self) -> str:
+        return f"Rejections({dict(self.counts)})"
+
+    def reject(self, kind: str, topic_name: str, why: str) -> None:
+        """Count one rejected input of ``kind`` on ``topic_name`` and log it if due."""
+        self.counts[kind] += 1
+        count = self.counts[kind]
+        if (kind, topic_name) not in self._logged or count in REJECT_LOG_AGAIN_AT:
+            self._logged.add((kind, topic_name))
+            self._log.error("rejected %s on %s: %s [%d %s rejected so far; input dropped, "
+                            "service continues]", kind, topic_name, why, count, kind)
 
 
 class ReactiveHandler:

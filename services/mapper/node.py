@@ -12,6 +12,11 @@ the laser's pose on /tf at the scan's stamp (interpolated); a scan whose stamp /
 reach yet waits for it, and is dropped with one log line when /tf has passed its stamp
 without a pose for it (or the scan is far ahead of /tf: a bad stamp). Everything is a
 function of the input messages, so a replay reproduces the outputs bit for bit.
+
+Acknowledgements are independent of each other: one still waiting for its last scan never
+holds back a later one that is complete. A status (or scan) stamped further ahead of the
+newest sensor stamp seen than ``limits.MAX_STAMP_AHEAD_NS`` (derived there from robot_io's
+bounds on an action's duration) is rejected: logged once, counted in ``rejected``.
 """
 
 from __future__ import annotations
@@ -25,9 +30,9 @@ from typing import Any
 
 import numpy as np
 
-from services.bus import codec, schema, stamps
+from services.bus import codec, limits, schema, stamps
 from services.bus.cli_args import add_bus_args
-from services.bus.node_runner import Output, ReactiveHandler, service_main
+from services.bus.node_runner import Output, ReactiveHandler, Rejections, service_main
 from services.bus.tf_buffer import TfBuffer, TfLookupError
 from services.bus.zenoh_bus import Received
 from services.mapper.core.mapper_core import MapperConfig, MapperCore
@@ -57,6 +62,7 @@ class MapperHandler(ReactiveHandler):
     last_scan_ns: int = 0
     scans_since_publish: int = 0
     dropped_no_pose: int = 0
+    rejected: Rejections = field(default_factory=lambda: Rejections("mapper"))
 
     def handle(self, received: Received) -> Sequence[Output]:
         """Integrate scans, track poses, publish at action ends."""
@@ -66,7 +72,12 @@ class MapperHandler(ReactiveHandler):
             self.tf.add_message(msg)
             outputs += self._integrate_pending()
         elif topic is schema.SCAN:
-            self.seen_scan_ns = max(self.seen_scan_ns, stamps.to_ns(msg.header.stamp))
+            stamp_ns = stamps.to_ns(msg.header.stamp)
+            problem = limits.stamp_ahead_problem(stamp_ns, self._newest_sensor_ns())
+            if problem:
+                self.rejected.reject("future_stamp", topic.name, problem)
+                return self._acknowledge()
+            self.seen_scan_ns = max(self.seen_scan_ns, stamp_ns)
             self.pending.append(msg)
             outputs += self._integrate_pending()
         elif topic is schema.ROBOT_STATUS and msg.state in TERMINAL_STATES:
@@ -74,20 +85,34 @@ class MapperHandler(ReactiveHandler):
                               stamps.to_ns(msg.last_scan_stamp)))
         return outputs + self._acknowledge()
 
+    def _newest_sensor_ns(self) -> int | None:
+        """The newest pose or integrated scan stamp (None before any): the node's clock."""
+        newest_tf = self.tf.latest_stamp_ns(ODOM, BASE)
+        if newest_tf is None and not self.last_scan_ns:
+            return None
+        return max(newest_tf or 0, self.last_scan_ns)
+
     def _acknowledge(self) -> list[Output]:
         """Publish for each ended action once its last scan has been integrated (or dropped).
 
         Topics may arrive out of order with each other (a status before the action's last
-        scan or pose), so the acknowledgement waits for that scan, not for the status.
+        scan or pose), so the acknowledgement waits for that scan, not for the status. Genuine
+        acknowledgements come in stamp order, so one that is complete never has an earlier
+        one still waiting; a bogus one waits alone, and goes once it is too far in the future.
         """
         outputs: list[Output] = []
-        while self.acks:
-            upto_ns, scan_ns = self.acks[0]
+        newest_ns, waiting_acks = self._newest_sensor_ns(), []
+        for upto_ns, scan_ns in self.acks:
+            problem = limits.stamp_ahead_problem(max(upto_ns, scan_ns), newest_ns)
+            if problem:
+                self.rejected.reject("future_stamp", schema.ROBOT_STATUS.name, problem)
+                continue
             waiting = any(stamps.to_ns(s.header.stamp) <= scan_ns for s in self.pending)
             if self.seen_scan_ns < scan_ns or waiting:
-                break
-            self.acks.pop(0)
+                waiting_acks.append((upto_ns, scan_ns))
+                continue
             outputs += self._publish(max(upto_ns, self.last_scan_ns))
+        self.acks = waiting_acks
         return outputs
 
     def _integrate_pending(self) -> list[Output]:

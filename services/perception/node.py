@@ -11,6 +11,11 @@ Every image feeds colour detection and the tracker; SIFT verification runs on th
 ``verify`` actions only (the paper's two observation actions: observe for the map and
 candidates, verify by local features). Prior knowledge: the object models (per-face
 textures) and sizes of the scenario's classes, and the shipped appearance model.
+
+Acknowledgements are independent of each other: one still waiting for its last image never
+holds back a later one that is complete. A ``/robot/status`` (or image) stamped further
+ahead of the newest sensor stamp seen than ``limits.MAX_STAMP_AHEAD_NS`` (derived there from
+robot_io's bounds on an action's duration) is rejected: logged once, counted in ``rejected``.
 """
 
 from __future__ import annotations
@@ -23,9 +28,9 @@ from typing import Any
 
 import numpy as np
 
-from services.bus import codec, schema, stamps
+from services.bus import codec, limits, schema, stamps
 from services.bus.cli_args import add_bus_args
-from services.bus.node_runner import Output, ReactiveHandler, service_main
+from services.bus.node_runner import Output, ReactiveHandler, Rejections, service_main
 from services.bus.tf_buffer import TfBuffer, TfLookupError
 from services.bus.zenoh_bus import Received
 from services.perception.core.camera import CameraPose, Intrinsics
@@ -65,6 +70,7 @@ class PerceptionHandler(ReactiveHandler):
     seen_image_ns: int = 0
     last_image_ns: int = 0
     frames_dropped: int = 0
+    rejected: Rejections = field(default_factory=lambda: Rejections("perception"))
     _stuck_since_s: float | None = None  # wall time the oldest pending frame began waiting
 
     def handle(self, received: Received) -> Sequence[Output]:
@@ -75,17 +81,27 @@ class PerceptionHandler(ReactiveHandler):
             self.infos[stamps.to_ns(msg.header.stamp)] = Intrinsics.from_k(
                 np.asarray(msg.k), msg.width, msg.height)
         elif topic is schema.ROBOT_STATUS:
-            if msg.state == RUNNING and msg.action == "verify":
-                self.verify_windows.append([stamps.to_ns(msg.header.stamp), None])
-            elif msg.state in TERMINAL_STATES:
-                if msg.action == "verify" and self.verify_windows:
-                    self.verify_windows[-1][1] = stamps.to_ns(msg.header.stamp)
-                self.acks.append((stamps.to_ns(msg.last_sensor_stamp),
-                                  stamps.to_ns(msg.last_image_stamp), msg.action))
+            if not self._future_status(msg):
+                self._on_status(msg)
         elif topic in (schema.IMAGE, schema.DEPTH):
-            store = self.images if topic is schema.IMAGE else self.depths
-            store[stamps.to_ns(msg.header.stamp)] = msg
+            stamp_ns = stamps.to_ns(msg.header.stamp)
+            problem = limits.stamp_ahead_problem(stamp_ns, self._newest_sensor_ns())
+            if problem:
+                self.rejected.reject("future_stamp", topic.name, problem)
+            else:
+                store = self.images if topic is schema.IMAGE else self.depths
+                store[stamp_ns] = msg
         return self._process_ready() + self._acknowledge()
+
+    def _on_status(self, msg: Any) -> None:
+        """Open or close a verify window; queue the acknowledgement of an ended action."""
+        if msg.state == RUNNING and msg.action == "verify":
+            self.verify_windows.append([stamps.to_ns(msg.header.stamp), None])
+        elif msg.state in TERMINAL_STATES:
+            if msg.action == "verify" and self.verify_windows:
+                self.verify_windows[-1][1] = stamps.to_ns(msg.header.stamp)
+            self.acks.append((stamps.to_ns(msg.last_sensor_stamp),
+                              stamps.to_ns(msg.last_image_stamp), msg.action))
 
     def _process_ready(self) -> list[Output]:
         """Process frames in stamp order while the oldest one is complete (image, depth,
@@ -134,20 +150,44 @@ class PerceptionHandler(ReactiveHandler):
             self.infos[oldest] = self.intrinsics  # a lost camera_info: use the last one
         return self._take(oldest) + self._process_ready() + self._acknowledge()
 
+    def _newest_sensor_ns(self) -> int | None:
+        """The newest pose or processed image stamp (None before any): the node's clock."""
+        newest_tf = self.tf.latest_stamp_ns(schema.FRAME_ODOM, schema.FRAME_BASE)
+        if newest_tf is None and not self.seen_image_ns:
+            return None
+        return max(newest_tf or 0, self.seen_image_ns)
+
+    def _future_status(self, msg: Any) -> bool:
+        """Reject (log once, count) a status stamped implausibly far ahead of our sensors."""
+        stamp_ns = max(stamps.to_ns(msg.header.stamp), stamps.to_ns(msg.last_sensor_stamp),
+                       stamps.to_ns(msg.last_image_stamp))
+        problem = limits.stamp_ahead_problem(stamp_ns, self._newest_sensor_ns())
+        if problem:
+            self.rejected.reject("future_stamp", schema.ROBOT_STATUS.name, problem)
+        return problem is not None
+
     def _acknowledge(self) -> list[Output]:
         """Publish for each ended action once its last image has been processed.
 
         Topics may arrive out of order with each other (a status before the action's last
-        depth image), so the acknowledgement waits for that frame, not for the status.
+        depth image), so the acknowledgement waits for that frame, not for the status. Genuine
+        acknowledgements come in stamp order, so one that is complete never has an earlier
+        one still waiting; a bogus one (queued before any sensor stamp was seen) waits alone,
+        and goes once it is found too far in the future.
         """
         outputs: list[Output] = []
-        while self.acks:
-            upto_ns, image_ns, _action = self.acks[0]
+        newest_ns, waiting_acks = self._newest_sensor_ns(), []
+        for upto_ns, image_ns, action in self.acks:
+            problem = limits.stamp_ahead_problem(max(upto_ns, image_ns), newest_ns)
+            if problem:
+                self.rejected.reject("future_stamp", schema.ROBOT_STATUS.name, problem)
+                continue
             waiting = any(t <= image_ns for t in (*self.images, *self.depths))
             if self.seen_image_ns < image_ns or waiting:
-                break
-            self.acks.pop(0)
+                waiting_acks.append((upto_ns, image_ns, action))
+                continue
             outputs += self._publish(max(upto_ns, self.last_image_ns))
+        self.acks = waiting_acks
         return outputs
 
     def _process(self, stamp_ns: int, image: Any, depth: Any) -> bool:

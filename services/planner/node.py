@@ -10,6 +10,10 @@ and ``[planner]`` sections; ``--loss`` picks L1 (none), L2 (soft) or L3 (hard) a
 ``--t-limit`` / ``--k-limit`` override the scenario's deadline. See ``executive.py``.
 ``--planner greedy`` runs the greedy baseline instead (nearest candidate, else nearest
 frontier, home when only the way home fits; ``greedy.py``) through the same protocol.
+
+A ``/map`` that cannot be a map (width x height not its data length, a nonsensical
+resolution or origin, cells outside -1..100; ``limits.grid_problem``) never reaches the
+world model: it is logged once, counted in ``rejected`` and the newest valid map stays.
 """
 
 from __future__ import annotations
@@ -17,9 +21,13 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 
+from services.bus import limits, schema
 from services.bus.cli_args import add_bus_args
-from services.bus.node_runner import service_main
+from services.bus.node_runner import Output, Rejections, service_main
+from services.bus.zenoh_bus import Received
 from services.perception.core.appearance import AppearanceModel
 from services.planner.core import ClassPrior, PlannerParams, make_loss
 from services.planner.core.frontiers import FrontierParams
@@ -33,6 +41,34 @@ log = logging.getLogger("planner")
 LOCKSTEP_PLANNING_CHARGE_S = 0.5
 UNKNOWN_CELL_M = 0.05  # the mapper's cell size: how far a hidden wall may be from a cell centre
 PLANNERS = ("eis", "greedy")
+
+
+class MapCheck:
+    """Mixin before an executive: drops (logs once, counts) a /map that is not a map."""
+
+    rejected: Rejections
+
+    def handle(self, received: Received) -> Sequence[Output]:
+        if received.topic is schema.MAP:
+            problem = limits.grid_problem(received.msg)
+            if problem:
+                self.rejected.reject("bad_map", schema.MAP.name, problem)
+                return ()
+        return super().handle(received)  # type: ignore[misc]
+
+
+@dataclass
+class PlannerNode(MapCheck, Executive):
+    """The paper's planner behind the /map check."""
+
+    rejected: Rejections = field(default_factory=lambda: Rejections("planner"))
+
+
+@dataclass
+class GreedyPlannerNode(MapCheck, GreedyExecutive):
+    """The greedy baseline behind the /map check."""
+
+    rejected: Rejections = field(default_factory=lambda: Rejections("planner"))
 
 
 def start_headings(sc) -> tuple[float, ...]:
@@ -99,8 +135,8 @@ def build_handler(argv: list[str]) -> Executive:
         diameter_m = 2.0 * sc.robot.radius_m
         fp = FrontierParams(min_size_m=diameter_m, blacklist_radius_m=diameter_m)
         outline = tuple((float(x), float(y)) for x, y in sc.room.outline_m)
-        return GreedyExecutive(mission, world, room_outline_m=outline, frontier_params=fp)
-    return Executive(mission, world)
+        return GreedyPlannerNode(mission, world, room_outline_m=outline, frontier_params=fp)
+    return PlannerNode(mission, world)
 
 
 def main(argv: list[str]) -> int:

@@ -3,6 +3,10 @@
 Inputs: one MCAP file (complete, or truncated by a killed recorder: then it says so and counts
 the complete messages). Output: text on stdout; exit 1 with a one-line error for a file that
 is missing or not a recording.
+
+``eis info --repair FILE`` turns a file cut short by a crash (no footer, a truncated chunk)
+into a complete one (every complete message, the channels and metadata kept) that rosbags,
+Foxglove and ``ros2 bag`` open; the original bytes are kept as ``FILE.truncated``.
 """
 
 from __future__ import annotations
@@ -11,9 +15,10 @@ import argparse
 import datetime as dt
 import logging
 import sys
+from pathlib import Path
 
 from services.bus.lifecycle import setup_logging
-from services.bus.mcap_io import RecordingError, RecordingInfo, recording_info
+from services.bus.mcap_io import RecordingError, RecordingInfo, recording_info, rewrite_recording
 
 log = logging.getLogger("info")
 
@@ -72,12 +77,33 @@ def format_info(info: RecordingInfo) -> str:
     return "\n".join(lines)
 
 
+def repair(path: Path) -> str:
+    """Repair ``path`` in place (see the module docstring); returns what was done."""
+    info = recording_info(path)
+    if info.complete:
+        return f"{path}: complete, nothing to repair"
+    fixed = path.with_name(path.name + ".repairing")
+    try:
+        count, problem = rewrite_recording(path, fixed)
+    except BaseException:
+        fixed.unlink(missing_ok=True)
+        raise
+    kept = path.with_name(path.name + ".truncated")
+    path.rename(kept)
+    fixed.rename(path)
+    return f"{path}: repaired ({problem}): {count} messages kept; the original is {kept}"
+
+
 def main(argv: list[str]) -> int:
-    """Print the report of each FILE; 1 if any is not a readable recording."""
+    """Print the report (or repair) of each FILE; 1 if any is not a readable recording."""
     parser = argparse.ArgumentParser(prog="eis info", description="Describe MCAP recordings.")
     parser.add_argument("files", nargs="+", metavar="FILE")
+    parser.add_argument("--repair", action="store_true",
+                        help="rewrite a file cut short by a crash as a complete one")
     args = parser.parse_args(argv)
     setup_logging("info", logging.WARNING)
+    if args.repair:
+        return _repair_all(args.files)
     status = 0
     for i, path in enumerate(args.files):
         try:
@@ -89,6 +115,17 @@ def main(argv: list[str]) -> int:
         if i:
             print()
         print(format_info(info))
+    return status
+
+
+def _repair_all(files: list[str]) -> int:
+    status = 0
+    for name in files:
+        try:
+            print(repair(Path(name)))
+        except (RecordingError, OSError) as exc:
+            print(f"eis info: cannot repair {name}: {exc}", file=sys.stderr)
+            status = 1
     return status
 
 

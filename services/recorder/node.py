@@ -1,8 +1,17 @@
 """The recorder service (``eis service recorder`` / ``eis record``): every topic to one MCAP file.
 
 Inputs: every topic of :data:`services.bus.schema.TOPICS` (or those named by ``--topics``),
-subscribed raw (payloads are stored as received, never decoded). Output: an MCAP file in
-rosbag2's layout (:mod:`services.bus.mcap_io`); no topics.
+subscribed raw (payloads are stored as received). Output: an MCAP file in rosbag2's layout
+(:mod:`services.bus.mcap_io`); no topics.
+
+Only genuine messages are stored: a payload larger than its type's bound
+(``limits.max_payload_bytes``) is refused in the callback, one that does not decode as its
+topic's type is refused by the writer thread; both are logged once per kind and topic and
+counted (``Recorder.rejected``, and in ``dropped``). Each message is stored with its
+publisher's identity, the GID of rmw_zenoh's attachment (a channel per topic and publisher,
+``publisher_gid`` in the channel's metadata; at most :data:`MAX_PUBLISHERS_PER_TOPIC`).
+The GID is what the publisher declares, not an authenticated identity: Zenoh's samples carry
+no authenticated sender (``Sample.source_info`` is empty unless the publisher sets it).
 
 Zenoh callbacks only put samples on a queue; one writer thread owns the file. The node declares
 its liveliness token (``recorder``) once every subscriber is declared, so a launcher that waits
@@ -25,10 +34,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from services.bus import schema
+from services.bus import codec, schema
 from services.bus.cli_args import add_bus_args, bus_config
 from services.bus.lifecycle import setup_logging, stop_on_signals
+from services.bus.limits import max_payload_bytes
 from services.bus.mcap_io import CHUNK_SPAN_NS, McapRecordingWriter
+from services.bus.node_runner import Rejections
 from services.bus.schema import Topic
 from services.bus.zenoh_bus import Bus, Received
 
@@ -38,6 +49,7 @@ NODE_NAME = "recorder"
 DRAIN_S = 1.0  # at a stop, time allowed to write what is queued (exit within 2 s)
 MAX_BACKLOG_BYTES = 512 * 1024 * 1024  # queued payloads beyond this are dropped and counted
 POLL_S = 0.1  # writer thread wake-up, to close chunks that have waited CHUNK_SPAN_NS
+MAX_PUBLISHERS_PER_TOPIC = 16  # channels per topic; messages of further publishers are refused
 
 
 _EMPTY = object()  # the queue had nothing within POLL_S
@@ -52,6 +64,7 @@ class Sample:
     receive_ns: int
     source_ts_ns: int | None
     seq: int | None
+    publisher: str = ""  # hex GID from the attachment ("" without one)
 
 
 class Recorder:
@@ -60,8 +73,10 @@ class Recorder:
     def __init__(self, writer: McapRecordingWriter, max_backlog_bytes: int = MAX_BACKLOG_BYTES):
         self.writer = writer
         self.max_backlog_bytes = max_backlog_bytes
-        self.dropped: Counter[str] = Counter()  # backlog full, or a write that failed
+        self.dropped: Counter[str] = Counter()  # backlog full, rejected, or a write failed
+        self.rejected = Rejections("recorder")  # per kind: oversize, undecodable, publishers
         self.failed = threading.Event()  # the file cannot be written any more
+        self._publishers: dict[str, set[str]] = {}
         self._queue: queue.SimpleQueue[Sample | None] = queue.SimpleQueue()
         self._backlog_bytes = 0
         self._lock = threading.Lock()
@@ -75,16 +90,20 @@ class Recorder:
 
     def on_message(self, received: Received) -> None:
         """Zenoh callback: queue the sample (or drop it when the backlog is full)."""
-        size = len(received.payload)
+        size, topic = len(received.payload), received.topic
+        if size > max_payload_bytes(topic.type):
+            why = f"payload of {size} bytes exceeds the {max_payload_bytes(topic.type)} allowed"
+            self._reject("oversize", topic.name, why)
+            return
         with self._lock:
             if self._backlog_bytes + size > self.max_backlog_bytes or self.failed.is_set():
                 self.dropped[received.topic.name] += 1  # dropped: callbacks never block
                 return
             self._backlog_bytes += size
         meta = received.meta
-        self._queue.put(
-            Sample(received.topic, received.payload, meta.receive_ns, meta.source_ts_ns, meta.seq)
-        )
+        publisher = meta.gid.hex() if meta.gid else ""
+        self._queue.put(Sample(received.topic, received.payload, meta.receive_ns,
+                               meta.source_ts_ns, meta.seq, publisher))
 
     def stop(self, drain_s: float = DRAIN_S) -> None:
         """Write what is queued (for at most ``drain_s``), finalise the file, join the thread."""
@@ -134,14 +153,37 @@ class Recorder:
         with self._lock:  # callbacks count drops too, from Zenoh's threads
             self.dropped[topic_name] += 1
 
+    def _reject(self, kind: str, topic_name: str, why: str) -> None:
+        with self._lock:
+            self.dropped[topic_name] += 1
+            self.rejected.reject(kind, topic_name, why)
+
+    def _genuine(self, sample: Sample) -> bool:
+        """Whether the sample decodes as its topic's type and its publisher fits (else
+        rejected): only these are stored."""
+        try:
+            codec.decode(sample.payload, sample.topic.type)
+        except codec.CodecError as exc:
+            self._reject("undecodable", sample.topic.name, str(exc))
+            return False
+        known = self._publishers.setdefault(sample.topic.name, set())
+        if sample.publisher not in known:
+            if len(known) >= MAX_PUBLISHERS_PER_TOPIC:
+                self._reject("publishers", sample.topic.name,
+                             f"more than {MAX_PUBLISHERS_PER_TOPIC} publishers")
+                return False
+            known.add(sample.publisher)
+        return True
+
     def _write(self, sample: Sample) -> None:
         publish_ns = sample.source_ts_ns
         if publish_ns is None or not 0 <= publish_ns < 2**64:
             publish_ns = sample.receive_ns
+        if not self._genuine(sample):
+            return
         try:
-            self.writer.write(
-                sample.topic, sample.payload, sample.receive_ns, publish_ns, sample.seq or 0
-            )
+            self.writer.write(sample.topic, sample.payload, sample.receive_ns, publish_ns,
+                              sample.seq or 0, sample.publisher)
         except ValueError as exc:  # a bad sample: count it, keep recording
             if not self.dropped[sample.topic.name]:
                 log.error("dropped a message on %s: %s", sample.topic.name, exc)
@@ -258,6 +300,8 @@ def main(argv: list[str]) -> int:
         writer.chunk_count,
         f"; dropped {dropped}: {dict(recorder.dropped)}" if dropped else "",
     )
+    if recorder.rejected.counts:
+        log.warning("rejected (not stored): %s", dict(recorder.rejected.counts))
     return 1 if recorder.failed.is_set() else 0
 
 

@@ -3,7 +3,9 @@
 A fresh handler of the service (built with the argv the recording says it ran with) is fed
 the recorded inputs in log-time order, in-process; its outputs are compared, per topic and in
 order, with the outputs the live service published (bit-exact CDR). Heartbeats are liveness
-traffic, not behaviour, and are left out of the comparison.
+traffic, not behaviour, and are left out of the comparison. A recorded input that does not
+decode is skipped, as the live bus dropped it, and reported (``corrupt``); a recorded output
+that does not decode is a difference.
 """
 
 from __future__ import annotations
@@ -49,20 +51,33 @@ class CheckResult:
 def is_behaviour(topic: Topic, payload: bytes) -> bool:
     """False for liveness traffic (heartbeat commands) that replays need not reproduce."""
     if topic.type == "eis_msgs/msg/RobotCommand":
-        return codec.decode(payload, topic.type).action != "heartbeat"
+        try:
+            return codec.decode(payload, topic.type).action != "heartbeat"
+        except codec.CodecError:
+            return True  # not a heartbeat: compared (and reported) like any output
     return True
 
 
 def run_handler_offline(
-    handler: Handler, records: Iterable[tuple[Topic, bytes, int, int]]
+    handler: Handler, records: Iterable[tuple[Topic, bytes, int, int]],
+    corrupt: list[str] | None = None,
 ) -> list[Output]:
-    """Feed recorded inputs to ``handler`` in order; every output it produces."""
+    """Feed recorded inputs to ``handler`` in order; every output it produces.
+
+    An input that does not decode is skipped and described in ``corrupt`` (if given).
+    """
     inputs = set(handler.inputs)
     outputs: list[Output] = list(handler.start() or ())
-    for topic, payload, log_ns, pub_ns in records:
+    for index, (topic, payload, log_ns, pub_ns) in enumerate(records):
         if topic not in inputs:
             continue
-        msg = codec.decode(payload, topic.type)
+        try:
+            msg = codec.decode(payload, topic.type)
+        except codec.CodecError as exc:
+            if corrupt is not None:
+                corrupt.append(f"message {index} on {topic.name} (log time {log_ns / 1e9:.3f} s, "
+                               f"{len(payload)} bytes) does not decode: {exc}")
+            continue
         meta = Meta(topic.name, "", len(payload), log_ns, None, pub_ns, None)
         outputs.extend(handler.handle(Received(topic, msg, meta, payload)) or ())
     return outputs
@@ -98,6 +113,16 @@ def _short(v: Any) -> str:
     return text if len(text) <= 80 else text[:77] + "..."
 
 
+def _what_differs(recorded: bytes, replayed: bytes, type_name: str) -> str:
+    """The differing fields of two payloads (or why the recorded one cannot be compared)."""
+    try:
+        fields = field_differences(codec.decode(recorded, type_name),
+                                   codec.decode(replayed, type_name))
+    except codec.CodecError as exc:
+        return f"recorded payload does not decode: {exc}"
+    return "; ".join(fields[:4]) or "payload bytes differ"
+
+
 def compare(recorded: Sequence[tuple[Topic, bytes]], replayed: Sequence[Output]) -> CheckResult:
     """Per-topic, in-order comparison of recorded and replayed outputs."""
     rec: dict[str, list[bytes]] = defaultdict(list)
@@ -122,8 +147,6 @@ def compare(recorded: Sequence[tuple[Topic, bytes]], replayed: Sequence[Output])
             elif i >= len(b):
                 result.differences.append(Difference(name, i, "missing output (recorded only)"))
             elif a[i] != b[i]:
-                t = types[name].type
-                fields = field_differences(codec.decode(a[i], t), codec.decode(b[i], t))
-                what = "; ".join(fields[:4]) or "payload bytes differ"
-                result.differences.append(Difference(name, i, what))
+                result.differences.append(Difference(name, i, _what_differs(a[i], b[i],
+                                                                            types[name].type)))
     return result

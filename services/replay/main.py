@@ -3,7 +3,8 @@
 - ``eis replay FILE --service NAME --check``: a fresh instance of the service (built with the
   argv the recording's metadata says it ran with, or ``--args``) gets the recorded inputs in
   log-time order; every output that differs from the recorded one is printed, and the exit
-  code is 1 if any does.
+  code is 1 if any does. A corrupt file, or a recorded input that does not decode (skipped,
+  as the live service never got it), is an ``eis replay:`` error line and exit code 2.
 - ``eis replay FILE --rate X [--topics T ...] [--loop] [--clock] [--start-offset S]``: publish
   the recording onto the bus paced by log time, like ``ros2 bag play``.
 """
@@ -48,7 +49,8 @@ def check(path: Path, service: str, args_override: str | None) -> int:
     handler = module.build_handler(service_argv(path, service, args_override))
     records = list(read_recording(path))
     t0 = time.perf_counter()
-    replayed = run_handler_offline(handler, records)
+    corrupt: list[str] = []
+    replayed = run_handler_offline(handler, records, corrupt)
     wall_s = time.perf_counter() - t0
     outputs = set(handler.outputs)
     recorded = [(r.topic, r.payload) for r in records if r.topic in outputs]
@@ -61,6 +63,12 @@ def check(path: Path, service: str, args_override: str | None) -> int:
         print(f"  ... and {len(result.differences) - MAX_REPORTED} more differences")
     verdict = "OK" if result.ok else f"FAILED ({len(result.differences)} differences)"
     print(f"replay check of {service} on {path}: {verdict} in {wall_s:.2f} s")
+    for line in corrupt[:MAX_REPORTED]:
+        print(f"eis replay: {path}: corrupt: {line}", file=sys.stderr)
+    if corrupt:
+        print(f"eis replay: {path}: {len(corrupt)} corrupt input message(s) skipped",
+              file=sys.stderr)
+        return 2
     return 0 if result.ok else 1
 
 

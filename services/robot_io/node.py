@@ -8,16 +8,21 @@ Outputs: ``/clock``, ``/tf``, ``/odom``, ``/scan``, ``/camera/image_raw``, ``/ca
 One action runs at a time: a new command while one runs is rejected (``failed``, "busy"),
 except ``stop``, which halts at once. A bad command (unknown action, NaN or out-of-room
 target, a path through a wall) gets ``failed`` with the reason and the robot does not move.
-The watchdog halts a running action when neither a command nor a heartbeat has arrived for
-``--watchdog-s`` of wall time. Clock modes (ARCHITECTURE.md): ``lockstep`` runs actions as
-fast as the machine allows, time advancing only through them; ``realtime`` paces sim time to
-wall time times ``--rate``.
+A command asking for more than ``services.bus.limits`` allows (planning charge, path points
+or length, pans) is refused the same way, logged once per kind and counted in
+``RobotIo.rejected``; an action still running after ``MAX_ACTION_S`` of robot time fails.
+The planning charge is interruptible like the action itself (stop, e-stop, watchdog,
+SIGTERM). The watchdog halts a running action when neither a command nor a heartbeat has
+arrived for ``--watchdog-s`` of wall time. Clock modes (ARCHITECTURE.md): ``lockstep`` runs
+actions as fast as the machine allows, time advancing only through them; ``realtime`` paces
+sim time to wall time times ``--rate``.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import math
 import threading
 import time
 from collections.abc import Iterable
@@ -25,10 +30,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from services.bus import schema
+from services.bus import limits, schema
 from services.bus.cli_args import add_bus_args, bus_config
 from services.bus.lifecycle import setup_logging, stop_on_signals
-from services.bus.node_runner import Output
+from services.bus.node_runner import Output, Rejections
 from services.bus.zenoh_bus import Bus, BusConfig, Inbox, Received
 from services.robot_io import messages
 from services.robot_io.backend import (
@@ -61,6 +66,27 @@ def command_from_msg(msg: object) -> Command:
         target_id=str(msg.target_id),  # type: ignore[attr-defined]
         planning_charge_s=float(msg.planning_charge_s),  # type: ignore[attr-defined]
     )
+
+
+def bounds_problem(cmd: Command) -> tuple[str, str] | None:
+    """(kind, reason) if ``cmd`` asks for more time than ``services.bus.limits`` allows.
+
+    Checked before the backend's own checks: these values set how long the node would be
+    busy (and how many messages it would publish) before it looks at its inbox again.
+    """
+    charge = cmd.planning_charge_s
+    if not (math.isfinite(charge) and 0.0 <= charge <= limits.MAX_PLANNING_CHARGE_S):
+        return "planning_charge", (f"planning_charge_s must be within [0, "
+                                   f"{limits.MAX_PLANNING_CHARGE_S:g}] s, got {charge:g}")
+    n = len(cmd.path_xy_m)
+    if n > limits.MAX_PATH_POINTS:
+        return "path", f"path has {n} points (at most {limits.MAX_PATH_POINTS})"
+    length_m = float(np.sum(np.hypot(*np.diff(cmd.path_xy_m, axis=0).T))) if n > 1 else 0.0
+    if length_m > limits.MAX_PATH_LENGTH_M:  # NaN points fall through to the backend's check
+        return "path", f"path is {length_m:.0f} m long (at most {limits.MAX_PATH_LENGTH_M:g})"
+    if len(cmd.pan_rad) > limits.MAX_PANS:
+        return "pans", f"pan_rad has {len(cmd.pan_rad)} angles (at most {limits.MAX_PANS})"
+    return None
 
 
 @dataclass
@@ -114,15 +140,21 @@ class RobotIo:
         self.last_image_ns = 0
         self.last_pose: PoseEvent | None = None
         self.pending: list[Received] = []
+        self.rejected = Rejections("robot_io")
 
     # --- publishing -------------------------------------------------------------------
     def publish(self, outputs: Iterable[Output]) -> None:
         for out in outputs:
             self.bus.publish(out.topic, out.msg)
 
-    def emit(self, events: Iterable[SensorEvent]) -> None:
-        """Publish the messages of each sensor event (paced in realtime)."""
+    def emit(
+        self, events: Iterable[SensorEvent], interrupt: _Interrupt | None = None
+    ) -> None:
+        """Publish the messages of each sensor event (paced in realtime); with ``interrupt``,
+        stop taking events once it fires (the backend's generator is then closed)."""
         for ev in events:
+            if interrupt is not None and interrupt():
+                return
             self.pacer.wait_for(ev.stamp_ns, self.stop)
             if isinstance(ev, PoseEvent):
                 self.last_pose = ev
@@ -135,12 +167,14 @@ class RobotIo:
             self.publish(messages.event_outputs(ev, self.backend.laser, self.backend.camera))
 
     def status(
-        self, cmd_id: int, action: str, state: int, reason: str = "", duration_s: float = 0.0
+        self, cmd_id: int, action: str, state: int, reason: str = "", duration_s: float = 0.0,
+        *, logged: bool = False,
     ) -> None:
+        """Publish the status of a command (a failure is logged unless ``logged`` already)."""
         pose = None
         if self.last_pose is not None:
             pose = self.last_pose.map_to_odom.compose(self.last_pose.odom_pose)
-        if state == FAILED:
+        if state == FAILED and not logged:
             log.warning("command %d (%s) failed: %s", cmd_id, action, reason)
         self.publish(
             [
@@ -199,6 +233,11 @@ class RobotIo:
             return
         try:
             cmd = command_from_msg(msg)
+            bounds = bounds_problem(cmd)
+            if bounds:
+                self.rejected.reject(bounds[0], schema.ROBOT_COMMAND.name, bounds[1])
+                self.status(cmd_id, action, FAILED, bounds[1], logged=True)
+                return
             reason = self.backend.check(cmd)
         except (ValueError, TypeError) as exc:
             reason = f"malformed command: {exc}"
@@ -214,9 +253,11 @@ class RobotIo:
         interrupt = _Interrupt(self)
         try:
             if cmd.planning_charge_s > 0:
-                self.emit(self.backend.advance(cmd.planning_charge_s))
-            self.status(cmd.command_id, cmd.action, RUNNING)
-            self.emit(self.backend.execute(cmd, interrupt))
+                self.emit(self.backend.advance(cmd.planning_charge_s), interrupt)
+            if not interrupt.reason:
+                self.status(cmd.command_id, cmd.action, RUNNING)
+                interrupt.deadline_ns = self.backend.now_ns() + round(limits.MAX_ACTION_S * 1e9)
+                self.emit(self.backend.execute(cmd, interrupt))
         except BackendError as exc:
             self.emit(self.backend.halt())
             self.status(cmd.command_id, cmd.action, FAILED, f"robot failure: {exc}")
@@ -238,11 +279,12 @@ class RobotIo:
 
 
 class _Interrupt:
-    """Checked by the backend between steps: stop, e-stop, watchdog, shutdown."""
+    """Checked between steps: stop, e-stop, watchdog, shutdown, the action's time limit."""
 
     def __init__(self, io: RobotIo) -> None:
         self.io = io
         self.reason = ""
+        self.deadline_ns: int | None = None  # robot time by which the action must be over
 
     def __call__(self) -> bool:
         io = self.io
@@ -264,6 +306,8 @@ class _Interrupt:
                 )
         if time.monotonic() - io.last_contact > io.watchdog_s:
             self.reason = f"watchdog: no command or heartbeat for {io.watchdog_s:.1f} s"
+        if self.deadline_ns is not None and io.backend.now_ns() > self.deadline_ns:
+            self.reason = f"action ran longer than MAX_ACTION_S ({limits.MAX_ACTION_S:g} s)"
         if io.stop.is_set():
             self.reason = "robot_io shutting down"
         return bool(self.reason)

@@ -15,8 +15,13 @@ more than twice the range noise of a typical LRF).
 
 A beam with ``r >= range_max`` or ``+inf`` is a no-return: with ``max_range_policy="clear"``
 (default) it clears cells up to ``range_max`` and marks nothing; with ``"ignore"`` it is skipped.
-NaN, negative (incl. ``-inf``, REP 117's "too close") and ``r < range_min`` beams are ignored and
-counted. Beams are clipped at the grid's edge (a clipped beam marks nothing).
+REP 117 defines ``+inf`` as "no object detected within range_max", which is what a dark, glassy
+or grazed wall gives too, so a no-return is weaker evidence than the map's: it clears only up to
+the first cell the map holds occupied (log-odds > 0), never that cell nor what lies behind it.
+Walls therefore survive any number of no-returns (a scan of +inf from anyone); only returns
+beyond a wall clear it. NaN, negative (incl. ``-inf``, REP 117's "too close") and
+``r < range_min`` beams are invalid: ignored and counted. Beams are clipped at the grid's edge
+(a clipped beam marks nothing).
 """
 
 from __future__ import annotations
@@ -32,7 +37,7 @@ import numpy as np
 
 from .diagnostics import WarnOnce
 from .grid_map import GridGeometry, OccupancyMap
-from .raytrace import clip_to_grid, end_cells, traverse
+from .raytrace import clip_to_grid, end_cells, open_fraction, traverse
 
 logger = logging.getLogger(__name__)
 
@@ -183,6 +188,16 @@ class LogOddsGrid:
         self._warn(f"reject_{reason}", "scan rejected (%s): " + msg, reason, *args)
         return ScanResult(accepted=False, reason=reason)
 
+    def _no_return_misses(self, sx: float, sy: float, x1_m: np.ndarray,
+                          y1_m: np.ndarray) -> np.ndarray:
+        """Flat mask of the cells no-return beams clear: up to the first occupied cell."""
+        occupied = (self._log_odds > 0).reshape(-1)
+        frac = open_fraction(self.geometry, sx, sy, x1_m, y1_m, occupied)
+        cells = traverse(self.geometry, sx, sy, sx + frac * (x1_m - sx), sy + frac * (y1_m - sy))
+        mask = np.zeros(self.geometry.size, dtype=bool)
+        mask[cells] = True
+        return mask & ~occupied
+
     def integrate_scan(self, pose_x_m: float, pose_y_m: float, pose_yaw_rad: float,
                        ranges_m: np.ndarray | Sequence[float], angle_min_rad: float,
                        angle_increment_rad: float, range_min_m: float, range_max_m: float, *,
@@ -260,8 +275,10 @@ class LogOddsGrid:
 
         size = self.geometry.size
         miss_mask = np.zeros(size, dtype=bool)
-        if cx.size:
-            miss_mask[traverse(self.geometry, sx, sy, cx, cy)] = True
+        if np.any(is_hit):
+            miss_mask[traverse(self.geometry, sx, sy, cx[is_hit], cy[is_hit])] = True
+        if not np.all(is_hit):
+            miss_mask |= self._no_return_misses(sx, sy, cx[~is_hit], cy[~is_hit])
         hit_mask = np.zeros(size, dtype=bool)
         hit_mask[end_cells(self.geometry, mx[marks], my[marks])] = True
         miss_mask &= ~hit_mask

@@ -66,6 +66,60 @@ def _axis_crossings(f0: int, g0: float, other0: float, f1: np.ndarray, d_axis: n
     return along, other
 
 
+def _crossing_fractions(f0: int, g0: float, f1: np.ndarray,
+                        d_axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Segment index and fraction of its length (0..1) at each grid-line crossing of one axis,
+    in the order :func:`_axis_crossings` lists the cells entered there."""
+    counts = np.abs(f1 - f0).astype(np.int32)
+    total = int(counts.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0)
+    ray = np.repeat(np.arange(counts.size), counts)
+    starts = np.cumsum(counts) - counts
+    j = np.arange(total, dtype=np.int64) - np.repeat(starts, counts)
+    pos = d_axis[ray] > 0
+    line = f0 + pos + np.where(pos, 1, -1) * j  # the j-th grid line crossed
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return ray, (line - g0) / d_axis[ray]
+
+
+def _grid_coords(geometry: GridGeometry, x0_m: float, y0_m: float, x1_m: np.ndarray,
+                 y1_m: np.ndarray) -> tuple[float, float, np.ndarray, np.ndarray]:
+    """Start and end points in grid units (cell (i, j) spans [i, i+1) x [j, j+1))."""
+    res = geometry.resolution_m
+    gx0 = (float(x0_m) - geometry.origin_x_m) / res
+    gy0 = (float(y0_m) - geometry.origin_y_m) / res
+    gx1 = (np.asarray(x1_m, dtype=np.float64).ravel() - geometry.origin_x_m) / res
+    gy1 = (np.asarray(y1_m, dtype=np.float64).ravel() - geometry.origin_y_m) / res
+    return gx0, gy0, gx1, gy1
+
+
+def open_fraction(geometry: GridGeometry, x0_m: float, y0_m: float, x1_m: np.ndarray,
+                  y1_m: np.ndarray, blocked: np.ndarray) -> np.ndarray:
+    """Per segment ``p0 -> p1_i``: the fraction of its length before it enters a cell of the
+    flat mask ``blocked`` (1.0 if it enters none, 0.0 if it starts in one).
+
+    Same start and end conditions as :func:`traverse`; exact (the grid-line crossings).
+    """
+    w, h = int(geometry.width), int(geometry.height)
+    gx0, gy0, gx1, gy1 = _grid_coords(geometry, x0_m, y0_m, x1_m, y1_m)
+    fx0, fy0 = math.floor(gx0), math.floor(gy0)
+    start = min(max(fy0, 0), h - 1) * w + min(max(fx0, 0), w - 1)
+    if blocked[start]:
+        return np.zeros(gx1.size)
+    fx1, fy1 = np.floor(gx1).astype(np.int32), np.floor(gy1).astype(np.int32)
+    dgx, dgy = gx1 - gx0, gy1 - gy0
+    frac = np.ones(gx1.size)
+    ax, ay = _axis_crossings(fx0, gx0, gy0, fx1, dgx, dgy)
+    by, bx = _axis_crossings(fy0, gy0, gx0, fy1, dgy, dgx)
+    for ix, iy, (ray, t) in ((ax, ay, _crossing_fractions(fx0, gx0, fx1, dgx)),
+                             (bx, by, _crossing_fractions(fy0, gy0, fy1, dgy))):
+        cells = np.clip(iy, 0, h - 1).astype(np.int64) * w + np.clip(ix, 0, w - 1)
+        entered = blocked[cells]
+        np.minimum.at(frac, ray[entered], t[entered])
+    return frac
+
+
 def traverse(geometry: GridGeometry, x0_m: float, y0_m: float, x1_m: np.ndarray,
              y1_m: np.ndarray) -> np.ndarray:
     """Flat cell indices (``iy * width + ix``) of all cells passed by segments ``p0 -> p1_i``.
@@ -74,12 +128,8 @@ def traverse(geometry: GridGeometry, x0_m: float, y0_m: float, x1_m: np.ndarray,
     on it (see :func:`clip_to_grid`). Includes the start and each end cell; a cell passed by
     several segments appears several times (callers scatter into a mask).
     """
-    res = geometry.resolution_m
     w, h = int(geometry.width), int(geometry.height)
-    gx0 = (float(x0_m) - geometry.origin_x_m) / res
-    gy0 = (float(y0_m) - geometry.origin_y_m) / res
-    gx1 = (np.asarray(x1_m, dtype=np.float64).ravel() - geometry.origin_x_m) / res
-    gy1 = (np.asarray(y1_m, dtype=np.float64).ravel() - geometry.origin_y_m) / res
+    gx0, gy0, gx1, gy1 = _grid_coords(geometry, x0_m, y0_m, x1_m, y1_m)
     fx0, fy0 = math.floor(gx0), math.floor(gy0)
     fx1 = np.floor(gx1).astype(np.int32)
     fy1 = np.floor(gy1).astype(np.int32)
