@@ -219,6 +219,9 @@ class PerceptionHandler(ReactiveHandler):
                     self.frames_dropped)
         return False
 
+    def _coverage_grid(self, header: Any) -> Any:
+        return _coverage_msg(self.core.coverage, header)
+
     def _publish(self, upto_ns: int) -> list[Output]:
         cands, markers = [], []
         for i, tr in enumerate(self.core.candidates()):
@@ -237,10 +240,23 @@ class PerceptionHandler(ReactiveHandler):
             markers.append(_marker(i, tr.id, pos, state, upto_ns))
         header = stamps.header(self.last_image_ns, schema.FRAME_MAP)
         array = codec.make(schema.CANDIDATES.type, header=header,
-                           last_image_stamp=stamps.from_ns(upto_ns), candidates=cands)
+                           last_image_stamp=stamps.from_ns(upto_ns), candidates=cands,
+                           coverage=self._coverage_grid(header))
         return [Output(schema.CANDIDATES, array),
                 Output(schema.PERCEPTION_MARKERS,
                        codec.make(schema.PERCEPTION_MARKERS.type, markers=markers))]
+
+
+def _coverage_msg(coverage: Any, header: Any) -> Any:
+    """The cells the camera has looked at as a nav_msgs/OccupancyGrid (0 looked, -1 not)."""
+    x0, y0, width, height, data = coverage.to_grid()
+    info = codec.make(
+        "nav_msgs/msg/MapMetaData", map_load_time=header.stamp,
+        resolution=float(coverage.cfg.resolution_m), width=width, height=height,
+        origin=codec.make("geometry_msgs/msg/Pose",
+                          position=codec.make("geometry_msgs/msg/Point", x=x0, y=y0),
+                          orientation=codec.make("geometry_msgs/msg/Quaternion", w=1.0)))
+    return codec.make("nav_msgs/msg/OccupancyGrid", header=header, info=info, data=data)
 
 
 def _image_array(msg: Any) -> np.ndarray | None:

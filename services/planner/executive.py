@@ -82,6 +82,7 @@ MAX_VERIFY_ATTEMPTS = 4
 LOOK_AROUND_PAN_RAD = (-0.6, 0.0, 0.6)  # the paper's room (Fig. 10); node.start_headings
 OBSERVE_PAN_RAD = (-0.7, 0.0, 0.7)
 MAX_REGION_OBSERVES = 3
+UNLOOKED_PREFIX = "L"  # ids of unlooked regions (services.planner.core.unlooked)
 REVISIT_MIN_M = 0.2
 MAX_TIME_RATIO = 2.0
 HEARTBEAT_S = 0.2
@@ -404,6 +405,9 @@ class Executive:
         ro.just_observed = False
         region = next((r for r in (self.world.regions.regions if self.world.regions else [])
                        if f"R{r.id}" == ro.region_id), None)
+        if ro.region_id.startswith(UNLOOKED_PREFIX):  # looked at once; what remains of it
+            self.excluded.add(ro.region_id)  # after the coverage update has another id
+            return []
         if region is None or not region.entry_points:
             log.info("%s mapped after %d observation(s)", ro.group_id, len(ro.points))
             return []

@@ -82,6 +82,24 @@ def start_headings(sc) -> tuple[float, ...]:
     return look_around_pans(math.radians(sc.sensors.camera.hfov_deg), sweep_rad)
 
 
+def look_rings(sc) -> tuple[float, ...]:
+    """Entry-point rings of unlooked regions (``services.planner.core.unlooked``), from the
+    declared camera: an object on the floor is in the image from ``near`` on, where the ray
+    to its centre leaves the image's bottom edge; the rings stand 0.3 m and 1.0 m beyond
+    (the head pans of an observe then span the region). () when ``[planner]
+    unlooked_regions = false`` (the paper's LRF regions only)."""
+    if not bool(sc.planner.extra.get("unlooked_regions", True)):
+        return ()
+    cam = sc.sensors.camera
+    half_vfov = math.atan(math.tan(math.radians(cam.hfov_deg) / 2.0) * cam.height_px
+                          / cam.width_px)
+    down = max(-math.radians(cam.tilt_deg) + half_vfov, math.radians(5.0))
+    half_height = min(float(c.size_m[2]) for c in sc.classes.values()) / 2.0 \
+        if sc.classes else 0.175
+    near_m = max(cam.height_m - half_height, 0.0) / math.tan(down)
+    return (near_m + 0.3, near_m + 1.0)
+
+
 def parse_args(argv: list[str]) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="eis service planner", description=__doc__.split("\n")[0])
     p.add_argument("--scenario", default="paper_fig10", help="scenario: prior + parameters")
@@ -128,7 +146,9 @@ def build_handler(argv: list[str]) -> Executive:
     # from unknown space, where a wall the LRF has not seen may stand
     world = WorldModel(sc.robot.radius_m, sc.sensors.camera.height_m, classes,
                        AppearanceModel.load(),
-                       unknown_clearance_m=sc.robot.refuse_radius_m + UNKNOWN_CELL_M)
+                       unknown_clearance_m=sc.robot.refuse_radius_m + UNKNOWN_CELL_M,
+                       look_rings_m=look_rings(sc),
+                       room_outline_m=tuple((float(x), float(y)) for x, y in sc.room.outline_m))
     if args.planner == "greedy":
         # explore_lite-style: a frontier at least one robot diameter long; an observed or
         # refused goal blacklists the frontier cells within that distance

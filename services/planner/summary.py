@@ -2,7 +2,8 @@
 
 Keys: ``verified`` (class, position, orientation), ``candidates`` (left unverified),
 ``map`` (filled with the map file by the launcher; here the topic and resolution),
-``unknown_area_m2``, ``total_time_s``, ``plans`` (every plan with V, L, U), ``stop_reason``,
+``unknown_area_m2``, ``unlooked_area_m2`` (mapped, never in a camera image),
+``total_time_s``, ``plans`` (every plan with V, L, U), ``stop_reason``,
 plus ``steps`` (every executed action, in order) and ``path_m`` (the robot's path).
 """
 
@@ -47,6 +48,7 @@ def mission_summary(executive: Any) -> dict[str, Any]:
         "map": {"topic": "/map",
                 "resolution_m": float(grid.info.resolution) if grid is not None else math.nan},
         "unknown_area_m2": float(world.regions.unknown_area_m2) if world.regions else math.nan,
+        "unlooked_area_m2": world.unlooked()[1],  # mapped, never looked at by the camera
         "total_time_s": executive._elapsed_s(),
         "plans": executive.plans,
         "steps": executive.steps_done,

@@ -17,11 +17,13 @@ import numpy as np
 
 from services.bus import stamps
 from services.mapper.core.grid_map import from_ros_occupancy
+from services.mapper.core.room import polygon_mask
 from services.mapper.core.travel_time import TravelTimeField
 from services.mapper.core.visibility import blocking_mask, line_of_sight
 from services.perception.core.appearance import AppearanceModel
 from services.perception.core.recognition import p_recog_by_bin
 from services.planner.core import Candidate, ClassPrior, PlannerState, Region
+from services.planner.core.unlooked import UnlookedRegion, looked_mask, unlooked_regions
 
 log = logging.getLogger(__name__)
 
@@ -41,6 +43,10 @@ class WorldModel:
     regions: Any = None
     candidates: Any = None
     unknown_clearance_m: float = 0.0  # walked paths keep this far from unknown cells
+    # unlooked regions (services.planner.core.unlooked): off = the paper's LRF regions only
+    look_rings_m: tuple[float, ...] = ()  # ring radii of their entry points; () = off
+    room_outline_m: tuple[tuple[float, float], ...] = ()  # the room prior; () = unknown
+    _unlooked: tuple[list[UnlookedRegion], float] | None = field(default=None, repr=False)
     _field: TravelTimeField | None = field(default=None, repr=False)
     _safe_field: TravelTimeField | None = field(default=None, repr=False)
     _blocking: np.ndarray | None = field(default=None, repr=False)
@@ -49,10 +55,11 @@ class WorldModel:
         """Keep the newest message of each input topic."""
         if topic_name == "/map":
             self.grid, self._field, self._safe_field, self._blocking = msg, None, None, None
+            self._unlooked = None
         elif topic_name == "/mapper/regions":
             self.regions = msg
         elif topic_name == "/perception/candidates":
-            self.candidates = msg
+            self.candidates, self._unlooked = msg, None
 
     def consistent(self, upto_ns: int) -> bool:
         """Map, regions and candidates have processed every observation up to ``upto_ns``."""
@@ -205,6 +212,31 @@ class WorldModel:
 
         return fn
 
+    def _smallest_side_m(self) -> float:
+        """The smallest horizontal side of any class's box: what an unlooked place must hold."""
+        sides = [float(np.min(np.asarray(self.model.size_m(c))[:2])) for c in self.classes
+                 if c in self.model.classes]
+        return min(sides, default=0.35)
+
+    def unlooked(self) -> tuple[list[UnlookedRegion], float]:
+        """Unlooked regions on the newest map and coverage, and the whole unlooked area."""
+        if not self.look_rings_m or self.grid is None or self.candidates is None:
+            return [], 0.0
+        if self._unlooked is None:
+            cov = self.candidates.coverage
+            occ = self.field().map
+            looked = looked_mask(
+                occ, (float(cov.info.origin.position.x), float(cov.info.origin.position.y)),
+                float(cov.info.resolution), int(cov.info.width), int(cov.info.height),
+                np.asarray(cov.data))
+            fld, sight = self.field(), self.line_of_sight_fn()
+            room = polygon_mask(occ.geometry, self.room_outline_m) \
+                if len(self.room_outline_m) >= 3 else None
+            self._unlooked = unlooked_regions(
+                occ, looked, self._smallest_side_m(), self.look_rings_m,
+                lambda pts: fld.nodes_of(pts) >= 0, sight, room)
+        return self._unlooked
+
     def state(self, robot_xy: tuple[float, float], goal_xy: tuple[float, float],
               elapsed_s: float, excluded: set[str]) -> PlannerState:
         """The planner core's state from the newest messages."""
@@ -220,10 +252,13 @@ class WorldModel:
             for r in (self.regions.regions if self.regions else [])
             if f"R{r.id}" not in excluded and r.entry_points
         )
+        looks, unlooked_m2 = self.unlooked()
+        regions += tuple(Region(u.id, u.area_m2, u.entry_points_m, map_value=False)
+                         for u in looks if u.id not in excluded)
         area = float(self.regions.unknown_area_m2) if self.regions else 0.0
         return PlannerState(robot_xy, goal_xy, elapsed_s, cands, regions,
                             area if area > 0 else None, dict(self.classes),
-                            self.found_by_class())
+                            self.found_by_class(), unlooked_m2)
 
     def found_by_class(self) -> dict[str, int]:
         """Objects found per class: candidates and verified ones, given up or not (a rejected
@@ -235,6 +270,9 @@ class WorldModel:
         return found
 
     def region_centroid(self, region_id: str) -> tuple[float, float] | None:
+        for u in self.unlooked()[0]:
+            if u.id == region_id:
+                return u.centroid_m
         for r in self.regions.regions if self.regions else []:
             if f"R{r.id}" == region_id:
                 return (float(r.centroid.x), float(r.centroid.y))

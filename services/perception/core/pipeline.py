@@ -19,6 +19,7 @@ import numpy as np
 from .appearance import AppearanceModel
 from .camera import CameraPose, Intrinsics
 from .colour import ColourModels
+from .coverage import CoverageConfig, CoverageGrid
 from .detection import (
     Detection,
     DetectionConfig,
@@ -101,6 +102,16 @@ class PerceptionCore:
         self.counts: Counter = Counter()
         self.push_m = {k: 0.25 * float(s[0] + s[1]) for k, s in self.sizes_m.items()}
         self.max_size_m = {k: float(np.max(s)) for k, s in self.sizes_m.items()}
+        self.coverage = CoverageGrid(self._coverage_config())
+
+    def _coverage_config(self) -> CoverageConfig:
+        """Looked-at cells for the smallest object of the catalog within detection range."""
+        if not self.sizes_m:
+            return CoverageConfig(max_range_m=self.cfg.detection.max_range_m)
+        height = min(float(s[2]) for s in self.sizes_m.values())
+        side = min(float(min(s[0], s[1])) for s in self.sizes_m.values())
+        return CoverageConfig(max_range_m=self.cfg.detection.max_range_m,
+                              object_height_m=height, depth_tolerance_m=side / 2.0)
 
     # ---- per image ------------------------------------------------------------------------
     def detect(self, image_rgb: np.ndarray, depth_m: np.ndarray, intr: Intrinsics,
@@ -137,6 +148,7 @@ class PerceptionCore:
         if not np.any(np.isfinite(depth)):
             self.counts["depth_all_nan"] += 1
             log.warning("perception: depth image has no valid pixel; candidates not localised")
+        self.coverage.add_view(depth, intr, pose)
         dets = self.detect(rgb, depth, intr, pose)
         tracks = self.tracker.update(dets, stamp)
         obs: list[Observation] = []

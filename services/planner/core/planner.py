@@ -471,10 +471,11 @@ def _region_groups(b: _Build, out: _Groups, ctx: VerifyContext, state: PlannerSt
     params = b.params
     a_u = state.total_unknown_area_m2
     if a_u is None or not math.isfinite(a_u) or a_u <= 0:
-        a_u = sum(r[2] for r in regions)
+        a_u = sum(r[2] for r in regions if r[0].map_value)
     t_star_cls = eq3_t_star_by_class(state, params, p_recog_by_bin, tables, b.errors)
     # objects already found are not in the regions (params.discount_found_objects)
     unseen = state.classes_still_unknown() if params.discount_found_objects else state.classes
+    a_obj = a_u + max(float(state.unlooked_area_m2), 0.0)  # where objects may still be
     for reg, idx, area in regions:
         ent = idx[reachable[idx]]
         if ent.size == 0:
@@ -484,12 +485,14 @@ def _region_groups(b: _Build, out: _Groups, ctx: VerifyContext, state: PlannerSt
                      if params.t_mov_between_objects_s is not None
                      else mean_distance_in_region_m(area, reg.polygon_m)
                      / params.v_robot_m_s + params.leg_turn_s)
-        t_obs = params.t_map_s + t_hat_obj(area, a_u, unseen, t_star_cls, t_mov_bar)
-        value = value_unknown_region(area, a_u, unseen, params.k_area)
+        t_obs = params.t_map_s + t_hat_obj(area, a_obj, unseen, t_star_cls, t_mov_bar)
+        value = value_unknown_region(area, a_obj, unseen,
+                                     params.k_area if reg.map_value else 0.0)
         e_star = int(ent[np.argmin(ctx.tt[ROBOT, ent])])
         out.add(GroupSummary("region:" + reg.id, "region", [reg.id], value, t_obs, "map",
                              ctx.points[ent].tolist(),
-                             {"area_m2": area, "A_U_m2": a_u, "t_map_s": params.t_map_s,
+                             {"area_m2": area, "A_U_m2": a_u, "A_obj_m2": a_obj,
+                              "mapped": not reg.map_value, "t_map_s": params.t_map_s,
                               "t_hat_obj_s": t_obs - params.t_map_s,
                               "t_mov_bar_s": t_mov_bar,
                               "entry_m": ctx.points[e_star].tolist()}),

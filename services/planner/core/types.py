@@ -36,6 +36,7 @@ class Region:
     area_m2: float
     entry_points_m: tuple[tuple[float, float], ...]
     polygon_m: tuple[tuple[float, float], ...] = ()
+    map_value: bool = True  # False: mapped, unlooked by the camera (eq. (9)'s object term only)
 
 
 @dataclass(frozen=True)
@@ -78,6 +79,8 @@ class PlannerState:
     found_by_class: objects of each class already found (candidates, verified or given up;
     not rejected). Eq. (9) and (3) then expect only the rest, max(n̄_j - found_j, 0), in
     the unknown regions; empty = the paper's n̄_j (nothing found yet).
+    unlooked_area_m2: mapped area the camera has not looked at (services.planner.core.
+    unlooked); the expected objects are spread over A_U plus this.
     """
 
     robot_xy_m: tuple[float, float]
@@ -88,6 +91,7 @@ class PlannerState:
     total_unknown_area_m2: float | None = None
     classes: dict[str, ClassPrior] = field(default_factory=dict)
     found_by_class: dict[str, int] = field(default_factory=dict)
+    unlooked_area_m2: float = 0.0
 
     def classes_still_unknown(self) -> dict[str, ClassPrior]:
         """The priors with each expected number reduced by the objects already found."""

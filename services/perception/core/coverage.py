@@ -1,0 +1,124 @@
+"""Where the camera has looked for objects: cells an object standing there would have shown in.
+
+The LRF maps free space; it does not say whether the camera ever saw a place, and an object
+the camera never saw is never a candidate. A cell is *looked at* once, in some image, a point
+at an object's centre height above it (on the floor or on a furniture top) projects inside
+the image, within the detection range, and the depth image there is not nearer than that
+point by more than ``depth_tolerance_m`` (nothing stood in front: a z-buffer test, so walls,
+furniture and occluding objects hide what is behind them). Pure and deterministic: state is
+the set of cells looked at, changed only by :meth:`CoverageGrid.add_view`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .camera import CameraPose, Intrinsics
+
+
+@dataclass(frozen=True)
+class CoverageConfig:
+    """How looked-at cells are decided.
+
+    resolution_m: cell size; 0.1 m is a quarter of the smallest object (the simulator's
+    0.35-0.4 m boxes), fine enough that a box always covers a cell centre.
+    max_range_m: the detector's range (``DetectionConfig.max_range_m``).
+    support_heights_m: heights objects stand on: the floor, and furniture tops (the
+    simulator's and the paper's tables are 0.7 m); a deployment with other furniture says so.
+    object_height_m: the smallest object's height; its centre is tested above each support.
+    depth_tolerance_m: half the smallest object side: an object at the point would be at
+    least this near, so a surface seen up to this much nearer does not hide it.
+    border_px: the point must project this far inside the image (a box centred closer to
+    the border shows less than half of itself).
+    """
+
+    resolution_m: float = 0.1
+    max_range_m: float = 9.0
+    support_heights_m: tuple[float, ...] = (0.0, 0.7)
+    object_height_m: float = 0.35
+    depth_tolerance_m: float = 0.175
+    border_px: int = 8
+
+
+class CoverageGrid:
+    """The cells looked at so far, on an unbounded grid anchored at the map origin (0, 0)."""
+
+    def __init__(self, cfg: CoverageConfig | None = None) -> None:
+        self.cfg = cfg or CoverageConfig()
+        self._cells: set[tuple[int, int]] = set()
+        self._disc: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return len(self._cells)
+
+    def _offsets(self) -> np.ndarray:
+        """Centres of the cells within range of a camera at the origin, (N, 2), cached."""
+        if self._disc is None:
+            res, r = self.cfg.resolution_m, self.cfg.max_range_m
+            k = np.arange(-math.ceil(r / res) - 1, math.ceil(r / res) + 2)
+            gx, gy = np.meshgrid(k * res, k * res)
+            disc = np.stack([gx.ravel(), gy.ravel()], axis=-1)
+            self._disc = disc[np.hypot(disc[:, 0], disc[:, 1]) <= r + res]
+        return self._disc
+
+    def add_view(self, depth_m: np.ndarray, intr: Intrinsics, pose: CameraPose) -> int:
+        """Mark the cells this validated image looked at; returns how many are new."""
+        cfg, res = self.cfg, self.cfg.resolution_m
+        cam = np.asarray(pose.t_map_m, dtype=float)
+        # cells of the disc around the camera's cell, kept within the horizontal field of view
+        base = np.floor(cam[:2] / res)
+        centres = (base + 0.5) * res + self._offsets()
+        rel = centres - cam[:2]
+        dist = np.hypot(rel[:, 0], rel[:, 1])
+        axis = np.asarray(pose.R_map_cam, dtype=float)[:2, 2]
+        half_fov = math.atan2(intr.width_px / 2.0, intr.fx_px)
+        norm = float(np.hypot(*axis))
+        if norm > 1e-6:
+            cos_off = (rel @ (axis / norm)) / np.maximum(dist, 1e-9)
+            keep = (dist <= cfg.max_range_m) & (cos_off >= math.cos(min(half_fov + 0.2,
+                                                                        math.pi)))
+        else:  # looking straight down or up: keep the whole disc
+            keep = dist <= cfg.max_range_m
+        centres = centres[keep]
+        seen = np.zeros(len(centres), dtype=bool)
+        h, w = depth_m.shape[:2]
+        b = cfg.border_px
+        for support in cfg.support_heights_m:
+            z = np.full((len(centres), 1), support + cfg.object_height_m / 2.0)
+            p_cam = pose.to_cam(np.hstack([centres, z]))
+            zc = p_cam[:, 2]
+            ok = (zc > 0.05) & ~seen
+            uv = intr.project(p_cam[ok])
+            u, v = uv[:, 0], uv[:, 1]
+            inside = (u >= b) & (u < w - b) & (v >= b) & (v < h - b)
+            idx = np.flatnonzero(ok)[inside]
+            d = depth_m[v[inside].astype(np.int64), u[inside].astype(np.int64)]
+            # NaN depth (no return: beyond the far plane) hides nothing
+            seen[idx[~(d < zc[idx] - cfg.depth_tolerance_m)]] = True
+        cells = np.floor(centres[seen] / res).astype(np.int64)
+        before = len(self._cells)
+        self._cells.update(zip(cells[:, 0].tolist(), cells[:, 1].tolist(), strict=True))
+        return len(self._cells) - before
+
+    def looked_at(self, x_m: float, y_m: float) -> bool:
+        """Whether the cell holding (x, y) has been looked at."""
+        res = self.cfg.resolution_m
+        return (math.floor(x_m / res), math.floor(y_m / res)) in self._cells
+
+    def to_grid(self) -> tuple[float, float, int, int, np.ndarray]:
+        """(origin_x_m, origin_y_m, width, height, data) of the bounding box of the cells
+        looked at, row-major from the origin, 0 = looked at, -1 = not (ROS OccupancyGrid
+        conventions); an empty grid is (0, 0, 0, 0, [])."""
+        res = self.cfg.resolution_m
+        if not self._cells:
+            return 0.0, 0.0, 0, 0, np.zeros(0, dtype=np.int8)
+        xy = np.array(sorted(self._cells), dtype=np.int64)
+        x0, y0 = xy.min(axis=0)
+        x1, y1 = xy.max(axis=0)
+        width, height = int(x1 - x0 + 1), int(y1 - y0 + 1)
+        data = np.full((height, width), -1, dtype=np.int8)
+        data[xy[:, 1] - y0, xy[:, 0] - x0] = 0
+        return float(x0 * res), float(y0 * res), width, height, data.reshape(-1)
