@@ -87,6 +87,7 @@ REVISIT_MIN_M = 0.2
 MAX_TIME_RATIO = 2.0
 HEARTBEAT_S = 0.2
 MAX_HOME_REPLANS = 3  # new candidates seen on the way home: plan again at most this often
+ESTOP_TIMEOUT_S = 120.0  # an e-stop held this long (wall clock) ends the mission
 GUARD_FREE = ("initial", "home", "replan")  # steps the deadline check never holds back
 WAIT_WARN_S = 10.0
 
@@ -137,7 +138,8 @@ class Executive:
     mission: Mission
     world: WorldModel
     name: str = "planner"
-    inputs: tuple = (schema.MAP, schema.REGIONS, schema.CANDIDATES, schema.ROBOT_STATUS)
+    inputs: tuple = (schema.MAP, schema.REGIONS, schema.CANDIDATES, schema.ROBOT_STATUS,
+                     schema.ESTOP)
     outputs: tuple = (schema.ROBOT_COMMAND, schema.PLAN, schema.PLANNER_MARKERS, schema.SUMMARY)
     requires: tuple = ("recorder", "robot_io", "mapper", "perception")
     tables: VerificationTables = field(default_factory=VerificationTables)
@@ -165,6 +167,8 @@ class Executive:
     home_known: set[str] | None = None  # open candidates when the robot was sent home
     home_replans: int = 0
     _last_beat_s: float = 0.0
+    estopped: bool = False
+    _estop_since_s: float | None = None
     _wait_since_s: float | None = None
     _rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
 
@@ -181,12 +185,38 @@ class Executive:
         topic, msg = received.topic, received.msg
         if topic is schema.ROBOT_STATUS:
             return self._on_status(msg)
+        if topic is schema.ESTOP:
+            return self._on_estop(bool(msg.data))
         self.world.update(topic.name, msg)
         return self._maybe_continue()
 
+    def _on_estop(self, engaged: bool) -> Sequence[Output]:
+        """An operator's e-stop pauses the mission (robot_io fails the running action; that
+        is no failure of its group); releasing it resumes with a new plan."""
+        if engaged == self.estopped or self.finished:
+            return ()
+        self.estopped = engaged
+        if engaged:
+            log.warning("e-stop engaged: paused (ends after %.0f s held)", ESTOP_TIMEOUT_S)
+            self._estop_since_s = None
+            return ()
+        log.info("e-stop released: going on")
+        if self.in_flight is None and self.finishing and not self.at_goal():
+            return self._go_home(self.finishing)  # stopped on the way home
+        if self.in_flight is None and self.wait_upto_ns is None:
+            self.wait_upto_ns = -1  # nothing pending: plan from the current state
+        return self._maybe_continue()
+
     def tick(self, wall_s: float) -> Sequence[Output]:
-        """Heartbeats while an action runs; a log line when the state is late."""
+        """Heartbeats while an action runs; a log line when the state is late; the end of a
+        mission whose e-stop is held ``ESTOP_TIMEOUT_S`` (the operator's wall clock)."""
         out: list[Output] = []
+        if self.estopped and not self.finished:
+            if self._estop_since_s is None:
+                self._estop_since_s = wall_s
+            elif wall_s - self._estop_since_s >= ESTOP_TIMEOUT_S and self.in_flight is None:
+                self.finishing = "e-stop"
+                return self._finish()
         if self.in_flight is not None and wall_s - self._last_beat_s >= HEARTBEAT_S:
             self._last_beat_s = wall_s
             out.append(Output(schema.ROBOT_COMMAND, codec.make(
@@ -221,7 +251,10 @@ class Executive:
             self.robot_yaw = float(msg.pose_yaw_rad)
         self._record(step, msg)
         self.wait_upto_ns = stamps.to_ns(msg.last_sensor_stamp)
-        if msg.state == FAILED:
+        if msg.state == FAILED and (self.estopped or msg.reason.startswith("e-stop")):
+            log.warning("%s for %s stopped by the e-stop", step.action, step.group_id or "-")
+            self.queue.clear()  # re-planned on release; no failure counted
+        elif msg.state == FAILED:
             self._failed(step, msg.reason)
         return self._maybe_continue()
 
@@ -266,6 +299,8 @@ class Executive:
 
     def _maybe_continue(self) -> Sequence[Output]:
         if self.in_flight is not None or self.finished or self.wait_upto_ns is None:
+            return ()
+        if self.estopped:
             return ()
         if not self.world.consistent(self.wait_upto_ns):
             return ()

@@ -248,3 +248,43 @@ def test_found_objects_count_candidates_and_verified_not_rejected() -> None:
     ex = build_handler(["--scenario", "paper_fig10", "--loss", "none"])
     ex.handle(candidates(1 * S, states={"A-1": 1, "C-1": 2}))  # A verified, C rejected
     assert ex.world.found_by_class() == {"A": 1, "B": 1, "C": 0}
+
+
+def estop(engaged: bool):
+    return rx(schema.ESTOP, codec.make(schema.ESTOP.type, data=engaged))
+
+
+def test_an_estop_pauses_without_failures_and_release_resumes(grid_msg) -> None:
+    """The operator's e-stop fails the running action; that counts against no group, nothing
+    is sent while it is held, and on release the planner plans again from where it is."""
+    ex = build_handler(["--scenario", "paper_fig10", "--loss", "none"])
+    ex.start()
+    ex.handle(status(1, 2, 5 * S, START))
+    consistent(ex, grid_msg, 5 * S)
+    group = ex.in_flight.group_id
+    for t in (6, 8, 10):  # three e-stops in a row: more than MAX_FAILURES failures
+        assert not ex.handle(estop(True))
+        outs = list(ex.handle(status(ex.in_flight_id, 3, t * S, START, reason="e-stop engaged")))
+        outs += consistent(ex, grid_msg, t * S)
+        assert not commands(outs) and ex.in_flight is None  # paused
+        assert not ex.tick(1.0) and not ex.tick(50.0)  # held, not yet timed out
+        outs = list(ex.handle(estop(False)))
+        assert commands(outs), "no command after the release"
+    assert not ex.failures and not ex.excluded and ex.in_flight.group_id == group
+
+
+def test_an_estop_held_too_long_ends_the_mission_stopped(grid_msg) -> None:
+    from services.planner.executive import ESTOP_TIMEOUT_S
+
+    ex = build_handler(["--scenario", "paper_fig10", "--loss", "hard"])
+    ex.start()
+    ex.handle(status(1, 2, 5 * S, START))
+    consistent(ex, grid_msg, 5 * S)
+    ex.handle(estop(True))
+    ex.handle(status(ex.in_flight_id, 3, 6 * S, START, reason="e-stop engaged"))
+    consistent(ex, grid_msg, 6 * S)
+    assert not ex.tick(100.0)
+    outs = ex.tick(100.0 + ESTOP_TIMEOUT_S)
+    summaries = [o.msg for o in outs if o.topic is schema.SUMMARY]
+    assert len(summaries) == 1 and json.loads(summaries[0].json)["stop_reason"] == "e-stop"
+    assert ex.finished and not commands(outs)
