@@ -55,6 +55,20 @@ def _run(module_name: str, argv: list[str]) -> int:
     return int(module.main(argv) or 0)
 
 
+def _service_help() -> int:
+    """``eis service --help``: every service and its flags (each service's own --help)."""
+    print(f"usage: eis service {{{','.join(SERVICES)}}} [FLAGS]\n")
+    for name in SERVICES:
+        module = importlib.import_module(SERVICE_MODULES[name])
+        print(f"== eis service {name} ==", flush=True)
+        try:
+            module.parse_args(["--help"])
+        except SystemExit:
+            pass
+        print(flush=True)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Dispatch ``eis COMMAND ...``."""
     die_with_parent()  # a child of `eis up` dies with it (a no-op otherwise)
@@ -64,6 +78,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     command, rest = args[0], args[1:]
     if command == "service":
+        if rest and rest[0] in ("-h", "--help", "help"):
+            return _service_help()
         if not rest or rest[0] not in SERVICE_MODULES:
             print(f"eis service: name one of {', '.join(SERVICES)}", file=sys.stderr)
             return 2
