@@ -90,6 +90,7 @@ MAX_HOME_REPLANS = 3  # new candidates seen on the way home: plan again at most 
 ESTOP_TIMEOUT_S = 120.0  # an e-stop held this long (wall clock) ends the mission
 GUARD_FREE = ("initial", "home", "replan")  # steps the deadline check never holds back
 WAIT_WARN_S = 10.0
+WAIT_GIVE_UP_S = 120.0  # a state still not consistent after this (wall) ends the mission
 
 
 @dataclass(frozen=True)
@@ -170,6 +171,7 @@ class Executive:
     estopped: bool = False
     _estop_since_s: float | None = None
     _wait_since_s: float | None = None
+    _wait_start_s: float = 0.0
     _rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
 
     # -- Handler -----------------------------------------------------------------------
@@ -223,7 +225,13 @@ class Executive:
                 schema.ROBOT_COMMAND.type, command_id=0, action="heartbeat", yaw_rad=math.nan)))
         if self.wait_upto_ns is not None and not self.finished:
             if self._wait_since_s is None:
-                self._wait_since_s = wall_s
+                self._wait_since_s = self._wait_start_s = wall_s
+            elif wall_s - self._wait_start_s >= WAIT_GIVE_UP_S and not self.estopped:
+                log.error("no consistent map/regions/candidates for %.0f s: ending the "
+                          "mission", wall_s - self._wait_start_s)
+                self.finishing = (f"map, regions or candidates stopped arriving (waited "
+                                  f"{WAIT_GIVE_UP_S:.0f} s)")
+                return self._finish()
             elif wall_s - self._wait_since_s > WAIT_WARN_S:
                 log.warning("still waiting for map/regions/candidates up to %.3f s "
                             "(map, regions or candidates stopped arriving?)",

@@ -185,3 +185,33 @@ def test_the_mission_runs_under_access_control(tmp_path: Path) -> None:
     assert not list((out_dir / "access").glob("*.password"))  # deleted at the end
     assert not (out_dir / "access" / "credentials.txt").exists()
     print(f"mission with authentication: {time.monotonic() - t0:.1f} s wall")
+
+
+def test_the_recorder_loses_nothing_under_access_control(secure_hub: SecureHub,
+                                                         tmp_path: Path) -> None:
+    """The recorder test's load (100 Hz scans + 10 Hz 640x480 images, ten times the
+    mission's LRF rate) through the authenticated hub: every message recorded, in order."""
+    from tests.bus.test_recorder import check_against_generator
+
+    def env(identity: str) -> dict[str, str]:
+        return {**os.environ, "EIS_CONNECT": secure_hub.endpoint, "PYTHONUNBUFFERED": "1",
+                "EIS_ZENOH_USER": identity,
+                "EIS_ZENOH_PASSWORD_FILE": str(secure_hub.creds.password_file(identity))}
+
+    path, duration_s = tmp_path / "rec.mcap", 3.0
+    rec = subprocess.Popen([sys.executable, "-m", "services.recorder.node", "-o", str(path)],
+                           env=env("recorder"), stdout=subprocess.PIPE,
+                           stderr=subprocess.STDOUT)
+    try:
+        gen = subprocess.run([sys.executable, "-m", "services.recorder.loadgen",
+                              "--duration-s", str(duration_s)], env=env("robot_io"),
+                             capture_output=True, text=True, timeout=120)
+        assert gen.returncode == 0, gen.stdout + gen.stderr
+        report = json.loads(gen.stdout.strip().splitlines()[-1])
+        assert report["published"] == {"/scan": 300, "/camera/image_raw": 30}
+    finally:
+        rec.terminate()
+        out = rec.communicate(timeout=30)[0].decode()
+    assert rec.returncode == 0, out
+    assert "recorded 330 messages" in out, out
+    check_against_generator(path, report)

@@ -60,3 +60,25 @@ def test_bad_map_is_rejected_and_the_valid_one_kept(planner: str, caplog) -> Non
     assert ex.world.grid is good
     assert ex.rejected["bad_map"] == len(BAD)
     assert sum("bad_map" in r.getMessage() for r in caplog.records) == 1  # logged once
+
+
+def test_a_planner_fed_only_bad_maps_ends_instead_of_waiting_for_ever() -> None:
+    """After the look-around only rejected maps arrive: the planner logs while it waits and,
+    after WAIT_GIVE_UP_S of the wall clock, ends the mission with a summary naming why."""
+    import json
+
+    from services.planner.executive import WAIT_GIVE_UP_S
+
+    ex = build_handler(["--scenario", "paper_fig10", "--loss", "none"])
+    ex.start()
+    status = codec.make(schema.ROBOT_STATUS.type, header=stamps.header(5 * 10**9),
+                        command_id=1, state=2, last_sensor_stamp=stamps.from_ns(5 * 10**9),
+                        duration_s=5.0, pose_x_m=0.5, pose_y_m=2.75)
+    ex.handle(Received(schema.ROBOT_STATUS, status, Meta(schema.ROBOT_STATUS.name, "", 0, 0)))
+    for msg in BAD.values():
+        assert not ex.handle(_received(msg))
+    assert not ex.tick(1000.0) and not ex.tick(1000.0 + WAIT_GIVE_UP_S / 2)
+    outs = ex.tick(1000.0 + WAIT_GIVE_UP_S)
+    summaries = [o.msg for o in outs if o.topic is schema.SUMMARY]
+    assert len(summaries) == 1 and ex.finished
+    assert "stopped arriving" in json.loads(summaries[0].json)["stop_reason"]
