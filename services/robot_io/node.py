@@ -13,7 +13,10 @@ or length, pans) is refused the same way, logged once per kind and counted in
 ``RobotIo.rejected``; an action still running after ``MAX_ACTION_S`` of robot time fails.
 The planning charge is interruptible like the action itself (stop, e-stop, watchdog,
 SIGTERM). The watchdog halts a running action when neither a command nor a heartbeat has
-arrived for ``--watchdog-s`` of wall time. Clock modes (ARCHITECTURE.md): ``lockstep`` runs
+arrived for ``--watchdog-s`` of wall time; with the simulator in lockstep it first holds the
+robot still, its clock stopped, for up to ``LOCKSTEP_HOLD_S`` (a crashed planner that
+``eis up`` restarts finds the action where it was, so the mission ends as if nothing
+happened). Clock modes (ARCHITECTURE.md): ``lockstep`` runs
 actions as fast as the machine allows, time advancing only through them; ``realtime`` paces
 sim time to wall time times ``--rate``.
 """
@@ -49,6 +52,7 @@ log = logging.getLogger("robot_io")
 
 ACCEPTED, RUNNING, DONE, FAILED = 0, 1, 2, 3
 MOTION_ACTIONS = ("move", "look_around", "observe", "verify")
+LOCKSTEP_HOLD_S = 60.0  # a restarted planner is back well within this (eis up retries)
 
 
 def command_from_msg(msg: object) -> Command:
@@ -126,6 +130,7 @@ class RobotIo:
         pacer: Pacer,
         watchdog_s: float,
         stop: threading.Event,
+        hold_s: float = 0.0,
     ) -> None:
         self.backend = backend
         self.bus = bus
@@ -141,6 +146,8 @@ class RobotIo:
         self.last_pose: PoseEvent | None = None
         self.pending: list[Received] = []
         self.rejected = Rejections("robot_io")
+        # lockstep: how long a silent planner holds the robot before the watchdog fails it
+        self.hold_s = hold_s
 
     # --- publishing -------------------------------------------------------------------
     def publish(self, outputs: Iterable[Output]) -> None:
@@ -286,31 +293,49 @@ class _Interrupt:
         self.reason = ""
         self.deadline_ns: int | None = None  # robot time by which the action must be over
 
+    def _take(self, item: Received) -> None:
+        """One message that arrived during the action."""
+        io = self.io
+        io.last_contact = time.monotonic()
+        if item.topic is schema.ESTOP:
+            io.set_estop(bool(item.msg.data))
+            if io.estopped:
+                self.reason = "e-stop engaged"
+        elif item.msg.action == "stop":
+            self.reason = f"stopped by command {item.msg.command_id}"
+            io.pending.append(item)  # acknowledged as done once halted
+        elif item.msg.action != "heartbeat":
+            io.status(int(item.msg.command_id), str(item.msg.action), FAILED,
+                      "busy: another command is running (send stop first)")
+
     def __call__(self) -> bool:
         io = self.io
         for item in io.inbox.drain():
-            io.last_contact = time.monotonic()
-            if item.topic is schema.ESTOP:
-                io.set_estop(bool(item.msg.data))
-                if io.estopped:
-                    self.reason = "e-stop engaged"
-            elif item.msg.action == "stop":
-                self.reason = f"stopped by command {item.msg.command_id}"
-                io.pending.append(item)  # acknowledged as done once halted
-            elif item.msg.action != "heartbeat":
-                io.status(
-                    int(item.msg.command_id),
-                    str(item.msg.action),
-                    FAILED,
-                    "busy: another command is running (send stop first)",
-                )
-        if time.monotonic() - io.last_contact > io.watchdog_s:
+            self._take(item)
+        if time.monotonic() - io.last_contact > io.watchdog_s and not self.reason:
+            if io.hold_s > 0 and self._hold(io):
+                return bool(self.reason)
             self.reason = f"watchdog: no command or heartbeat for {io.watchdog_s:.1f} s"
         if self.deadline_ns is not None and io.backend.now_ns() > self.deadline_ns:
             self.reason = f"action ran longer than MAX_ACTION_S ({limits.MAX_ACTION_S:g} s)"
         if io.stop.is_set():
             self.reason = "robot_io shutting down"
         return bool(self.reason)
+
+    def _hold(self, io: RobotIo) -> bool:
+        """Lockstep: a silent planner (crashed, being restarted) holds the simulated robot
+        still, its clock stopped, instead of failing the action; True once contact is back
+        within ``hold_s`` (the action then goes on as if nothing happened)."""
+        log.warning("no command or heartbeat for %.1f s: holding the robot (up to %.0f s)",
+                    io.watchdog_s, io.hold_s)
+        until = time.monotonic() + io.hold_s
+        while time.monotonic() < until and not io.stop.is_set():
+            item = io.inbox.get(timeout_s=0.1)
+            if item is not None:
+                self._take(item)
+                log.info("contact again: going on")
+                return True
+        return False
 
 
 def make_backend(args: argparse.Namespace) -> Backend:
@@ -341,6 +366,10 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
         default=2.0,
         help="halt after this long without a command or heartbeat while an action runs",
     )
+    p.add_argument(
+        "--hold-s", type=float, default=None,
+        help="lockstep simulator: hold the robot this long when the watchdog would fire "
+             f"(default {LOCKSTEP_HOLD_S:g}; 0: fail at once; realtime / real robot: 0)")
     add_bus_args(p)
     return p.parse_args(argv)
 
@@ -359,7 +388,10 @@ def main(argv: list[str]) -> int:
         config: BusConfig = bus_config(args)
         with Bus(config, "robot_io") as bus:
             pacer = Pacer(args.clock == "realtime" and backend.simulated, args.rate)
-            RobotIo(backend, bus, pacer, args.watchdog_s, stop).run()
+            hold_s = 0.0
+            if args.clock == "lockstep" and backend.simulated:
+                hold_s = LOCKSTEP_HOLD_S if args.hold_s is None else max(args.hold_s, 0.0)
+            RobotIo(backend, bus, pacer, args.watchdog_s, stop, hold_s).run()
     finally:
         backend.close()
     return 0

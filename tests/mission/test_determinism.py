@@ -6,8 +6,13 @@ other message, sensor data included, must match byte for byte and in order.
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from collections import defaultdict
 from pathlib import Path
+
+import pytest
 
 from services.bus.mcap_io import read_recording
 from services.replay.check import is_behaviour
@@ -31,3 +36,23 @@ def test_same_seed_same_recording(missions: dict, tmp_path: Path) -> None:
         assert len(payloads) == len(second[topic]), topic
         assert payloads == second[topic], f"{topic} differs between the two runs"
     assert len(first["/camera/image_raw"]) > 5 and len(first["/scan"]) > 100
+
+
+@pytest.mark.slow
+def test_identical_under_load(missions: dict, tmp_path: Path) -> None:
+    """Three lockstep runs, each with a busy loop on every core: the same messages (no
+    decision may depend on when a message arrives, only on stamps and the protocol)."""
+    first = _messages(missions["none"][0] / "recording.mcap")
+    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
+            for _ in range(os.cpu_count() or 2)]
+    try:
+        for k in range(3):
+            out = tmp_path / f"run{k}"
+            run_mission(out, "none", timeout_s=1200)
+            other = _messages(out / "recording.mcap")
+            assert other.keys() == first.keys()
+            for topic, payloads in first.items():
+                assert payloads == other[topic], f"run {k + 1}: {topic} differs under load"
+    finally:
+        for p in busy:
+            p.kill()

@@ -43,6 +43,7 @@ class RobotIoUnderTest:
         time.sleep(0.3)
         self.next_id = 1
         self._stop = threading.Event()
+        self.silent = False  # True: the commander is away (no heartbeats)
         self._beat = threading.Thread(target=self._heartbeats, daemon=True)
         if heartbeat:
             self._beat.start()
@@ -50,6 +51,8 @@ class RobotIoUnderTest:
     def _heartbeats(self) -> None:
         """What a live commander does: a heartbeat every 0.2 s (the watchdog's food)."""
         while not self._stop.wait(0.2):
+            if self.silent:
+                continue
             msg = codec.make(schema.ROBOT_COMMAND.type, command_id=0, action="heartbeat")
             self.bus.publish(schema.ROBOT_COMMAND, msg)
 

@@ -8,6 +8,7 @@ left without commands; two lockstep runs with the same seed publish identical me
 from __future__ import annotations
 
 import math
+import time
 
 import pytest
 
@@ -90,13 +91,34 @@ def test_busy_and_stop(zenoh_hub: str) -> None:
 
 
 def test_watchdog_halts_a_robot_left_alone(zenoh_hub: str) -> None:
-    args = ("--scenario", "paper_fig10", "--watchdog-s", "0.3")
+    args = ("--scenario", "paper_fig10", "--watchdog-s", "0.3", "--hold-s", "0")
     with RobotIoUnderTest(zenoh_hub, *args, heartbeat=False) as rio:
         far = (START[0] + 4.0, START[1])  # 16 s of sim time: seconds of wall time
         verdict = rio.wait_done(rio.command("move", path_x_m=[far[0]], path_y_m=[far[1]]))
         assert verdict.state == 3 and "watchdog" in verdict.reason
         assert verdict.pose_x_m < far[0] - 0.5
         assert rio.wait_done(rio.command("observe")).state == 2  # a new command is served
+
+
+def test_lockstep_holds_the_robot_while_the_commander_is_away(zenoh_hub: str) -> None:
+    """A silent commander (a planner being restarted) holds the simulated robot, clock
+    stopped; when its heartbeats are back the move ends as it would have: same sim time."""
+    args = ("--scenario", "paper_fig10", "--watchdog-s", "0.3", "--hold-s", "30",
+            "--camera-walking-hz", "5")  # 32 frames rendered on the way: seconds of wall time
+    with RobotIoUnderTest(zenoh_hub, *args) as rio:
+        far = (START[0] + 4.0, START[1])
+        rio.silent = True
+        cid = rio.command("move", path_x_m=[far[0]], path_y_m=[far[1]])
+        time.sleep(2.0)  # watchdog 0.3 s: held for most of this
+        clock_then = len(rio.received["/clock"])
+        time.sleep(0.5)
+        assert len(rio.received["/clock"]) == clock_then  # the clock stands still
+        assert not [s for s in rio.statuses(cid) if s.state in (2, 3)]
+        rio.silent = False
+        done = rio.wait_done(cid)
+        assert done.state == 2, done.reason
+        assert done.duration_s == pytest.approx(4.0 / V, abs=1e-6)
+        assert (done.pose_x_m, done.pose_y_m) == pytest.approx(far, abs=1e-9)
 
 
 def _run_script(endpoint: str) -> dict[str, list[bytes]]:
