@@ -228,3 +228,30 @@ def test_invalid_beliefs_fall_back_to_uniform_with_an_error_line():
     plan = plan_observations(_state(cands), PARAMS, loss_l1(), EUCLID, MODEL)
     assert len(plan.errors) == 3 and all("uniform" in e for e in plan.errors)
     assert len(plan.groups) == 3
+
+
+def test_members_it_cannot_hand_over_to_do_not_hide_their_group() -> None:
+    """Four candidates in one group (too many for one parallel view); the outer circles of
+    two of them (where a sequential plan enters each member) are out of reach, so every
+    order of the group is infinite: the group is planned member by member instead, the two
+    reachable ones are planned, and the two without an entry point are dropped with that
+    reason (before, the whole group was dropped)."""
+    cands = [Candidate("a", "A", (6.0, 0.0)), Candidate("t1", "B", (7.5, 0.0)),
+             Candidate("t2", "B", (9.0, 0.0)), Candidate("c", "C", (10.5, 0.0))]
+    blocked = np.array([[7.5, 0.0], [9.0, 0.0]])
+
+    def outer_of_t(p: np.ndarray) -> np.ndarray:
+        d = np.linalg.norm(p[:, None, :] - blocked[None], axis=2)
+        return np.isclose(d, 3.0, atol=1e-6).any(axis=1)
+
+    def travel(a, b):
+        t = EUCLID(a, b)
+        t[outer_of_t(np.asarray(a, float).reshape(-1, 2)), :] = np.inf
+        t[:, outer_of_t(np.asarray(b, float).reshape(-1, 2))] = np.inf
+        return t
+
+    plan = plan_observations(_state(cands), PARAMS, loss_l1(), travel, MODEL)
+    ids = {g.id for g in plan.groups}
+    assert {"obj:a", "obj:c"} <= ids, ids
+    dropped = {d["id"]: d["reason"] for d in plan.dropped}
+    assert {"obj:t1", "obj:t2"} <= set(dropped) and "entry point" in dropped["obj:t1"]

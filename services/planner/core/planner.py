@@ -454,6 +454,13 @@ def _object_group(b: _Build, out: _Groups, ctx: VerifyContext, state: PlannerSta
     e_star = int(ent[np.argmin(tt[ROBOT, ent])])
     gv = verify_group(ctx, mem, pv, e_star, e_star)
     if not math.isfinite(gv.expected_time_s):
+        if len(mem) > 1:  # one member it cannot verify must not hide the others
+            log.info("planner: %s has no finite verification plan: planned member by member",
+                     gid)
+            for cv in mem:
+                _object_group(b, out, ctx, state, [cv], None, kept, p_recog_by_bin,
+                              line_of_sight_fn, reachable)
+            return
         b.drop(gid, "verification plan has infinite expected time")
         return
     value = value_object_group([cv.object_class for cv in mem], state.classes)
