@@ -120,6 +120,23 @@ services:
               "--scenario", "${EIS_SCENARIO:-paper_fig10}", "--loss", "${EIS_LOSS:-none}",
               "--clock", "realtime"]
 
+  # the live view (eis up --view): the stack in the Foxglove app, subscribe-only identity
+  #   docker compose --profile sim --profile view up, then open
+  #   https://app.foxglove.dev/?ds=foxglove-websocket&ds.url=ws://localhost:8765
+  viewer:
+    <<: *eis
+    profiles: [view]
+    labels: { eis.service: viewer }
+    environment:
+      EIS_CONNECT: tcp/zenohd:7447
+      EIS_ZENOH_USER: viewer
+      EIS_ZENOH_PASSWORD_FILE: /run/secrets/viewer_password
+    secrets: [viewer_password]
+    ports: ["127.0.0.1:8765:8765"]
+    command: ["service", "viewer", "--connect", "tcp/zenohd:7447", "--host", "0.0.0.0",
+              "--port", "8765", "--scenario", "${EIS_SCENARIO:-paper_fig10}",
+              "--loss", "${EIS_LOSS:-none}"]
+
 volumes:
   recordings:
 
@@ -131,3 +148,4 @@ secrets:
   mapper_password: { file: ./deploy/secrets/mapper.password }
   perception_password: { file: ./deploy/secrets/perception.password }
   planner_password: { file: ./deploy/secrets/planner.password }
+  viewer_password: { file: ./deploy/secrets/viewer.password }

@@ -9,7 +9,8 @@ from __future__ import annotations
 import importlib
 import sys
 
-from services.bus.schema import SERVICES
+from services.bus.ros_graph import DistroError
+from services.bus.schema import OPTIONAL_SERVICES, SERVICES
 from services.launch.processes import die_with_parent
 
 # subcommand -> module whose main(argv) implements it
@@ -25,16 +26,18 @@ COMMANDS: dict[str, str] = {
     "bench": "services.bench.main",
     "estop": "services.launch.estop",
     "access": "services.launch.credentials",
+    "msgs": "services.bus.ros_package",
 }
 
-# `eis service NAME` -> the node module of that service
-SERVICE_MODULES: dict[str, str] = {name: f"services.{name}.node" for name in SERVICES}
+# `eis service NAME` -> the node module of that service (the viewer runs only on request)
+SERVICE_MODULES: dict[str, str] = {name: f"services.{name}.node"
+                                   for name in (*SERVICES, *OPTIONAL_SERVICES)}
 
 USAGE = f"""usage: eis COMMAND [ARGS]
 
 commands:
   up          run the mission: hub + every service as local processes, recording to MCAP
-  service     run one service: eis service {{{",".join(SERVICES)}}} [--connect ENDPOINT]
+  service     run one service: eis service {{{",".join(SERVICE_MODULES)}}} [--connect ENDPOINT]
   hub         run a Zenoh router (the stack's hub) on one endpoint
   record      record every project topic to an MCAP file (eis record -o FILE)
   info        print what an MCAP recording holds
@@ -45,6 +48,7 @@ commands:
   bench       run many rooms against the oracle and greedy baselines (eis bench rooms)
   estop       set or release the robot's e-stop as the operator (eis estop on|off)
   access      the bus's credentials and the hub's access control (eis access secrets|config)
+  msgs        write (or --check) the ament package ros/eis_msgs from services/bus/msg
 
 'eis COMMAND --help' explains each one.
 """
@@ -52,13 +56,17 @@ commands:
 
 def _run(module_name: str, argv: list[str]) -> int:
     module = importlib.import_module(module_name)
-    return int(module.main(argv) or 0)
+    try:
+        return int(module.main(argv) or 0)
+    except DistroError as exc:  # EIS_ROS_DISTRO names what the bus cannot speak: one line
+        print(f"eis: {exc}", file=sys.stderr)
+        return 2
 
 
 def _service_help() -> int:
     """``eis service --help``: every service and its flags (each service's own --help)."""
-    print(f"usage: eis service {{{','.join(SERVICES)}}} [FLAGS]\n")
-    for name in SERVICES:
+    print(f"usage: eis service {{{','.join(SERVICE_MODULES)}}} [FLAGS]\n")
+    for name in SERVICE_MODULES:
         module = importlib.import_module(SERVICE_MODULES[name])
         print(f"== eis service {name} ==", flush=True)
         try:
@@ -81,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
         if rest and rest[0] in ("-h", "--help", "help"):
             return _service_help()
         if not rest or rest[0] not in SERVICE_MODULES:
-            print(f"eis service: name one of {', '.join(SERVICES)}", file=sys.stderr)
+            print(f"eis service: name one of {', '.join(SERVICE_MODULES)}", file=sys.stderr)
             return 2
         return _run(SERVICE_MODULES[rest[0]], rest[1:])
     if command not in COMMANDS:

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from services.bus.schema import SERVICES
+from services.bus.schema import OPTIONAL_SERVICES, SERVICES, VIEWER
 from services.cli import COMMANDS, SERVICE_MODULES
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -38,11 +38,22 @@ def test_router_image_matches_zenoh_version(compose: dict) -> None:
 
 def test_same_services_as_the_launcher(compose: dict) -> None:
     labels = {svc["labels"]["eis.service"] for svc in _project_services(compose).values()}
-    assert labels == set(SERVICES)
+    assert labels == set(SERVICES) | set(OPTIONAL_SERVICES)
     robot = [
         s for s in _project_services(compose).values() if s["labels"]["eis.service"] == "robot_io"
     ]
     assert sorted(p for s in robot for p in s["profiles"]) == ["real", "sim"]
+
+
+def test_the_viewer_is_optional_and_published_on_loopback(compose: dict) -> None:
+    """`docker compose --profile view` adds the live view; its WebSocket port is the host's
+    loopback only, like zenohd's."""
+    viewer = _project_services(compose)[VIEWER]
+    assert viewer["profiles"] == ["view"]
+    assert viewer["ports"] == ["127.0.0.1:8765:8765"]
+    command = viewer["command"]
+    assert command[command.index("--host") + 1] == "0.0.0.0"  # inside its container
+    assert command[command.index("--port") + 1] == "8765"
 
 
 def test_every_container_runs_a_real_eis_command(compose: dict) -> None:

@@ -34,6 +34,24 @@ Rules of an identity (its username), on keys of ``domain_id``:
   pretend another node is alive); ``liveliness_token`` (egress), ``liveliness_query`` and
   ``declare_liveliness_subscriber`` (ingress) on ``eis/@alive/<domain>/*`` (waiting for nodes).
 
+- the ROS 2 graph (``services.bus.ros_graph``): ``liveliness_token`` (ingress) on rmw_zenoh's
+  tokens of its own node only, ``@ros2_lv/<domain>/*/*/*/NN/%/%/<identity>``, with ``MP``
+  tokens for the topics it owns and ``MS`` tokens for those it reads (its node name, each topic
+  and DDS type fixed, any zid, ids, type hash and QoS): no identity can make another appear in
+  ``ros2 node list`` or claim a topic in ``ros2 topic info``; the operator and the viewer may
+  also look at the graph (``liveliness_query``, ``declare_liveliness_subscriber``, and
+  ``liveliness_token`` egress on ``@ros2_lv/<domain>/**``);
+- TRANSIENT_LOCAL topics (Zenoh's advanced publisher and subscriber, as rmw_zenoh): the owner
+  may declare its cache's queryable, its publisher token and put its heartbeats on
+  ``<domain>/<topic>/<its DDS type>/*/@adv/pub/**``, reply with its own samples, and be asked
+  (queries, heartbeat subscribers) on ``<domain>/<topic>/**/@adv/**``; each reader may query
+  there, see the publisher tokens and heartbeats, receive the replies, and declare its own
+  subscriber token under ``.../@adv/sub/**``.
+
+- the mission's log (``services.bus.mission_log``): the recorder declares the queryable on
+  ``eis/@log/<domain>/**`` and replies; every other identity may query, and receive the
+  replies of, its own ``eis/@log/<domain>/<identity>/**`` only.
+
 Anything else, by anyone (a session without credentials included), is denied.
 """
 
@@ -44,7 +62,20 @@ from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 from services.bus import codec, schema
+from services.bus.mission_log import LOG_PREFIX
+from services.bus.ros_graph import (
+    ADMIN_SPACE,
+    NODE,
+    PUBLISHER,
+    ROOT,
+    SUBSCRIPTION,
+    mangle,
+    ros_node_name,
+)
 from services.bus.zenoh_bus import ALIVE_PREFIX
+
+# identities that may look at the whole ROS graph (`eis up` as the operator, the live view)
+GRAPH_VIEWERS = (schema.OPERATOR, schema.VIEWER)
 
 # compose: the router listens inside its container; the dictionary is a compose secret
 COMPOSE_LISTEN = ("tcp/[::]:7447",)
@@ -59,6 +90,65 @@ def data_keys(topic: schema.Topic, domain_id: int) -> str:
 def put_key(topic: schema.Topic, domain_id: int) -> str:
     """The keys a topic's owner may put on: its topic and type, any type hash."""
     return f"{domain_id}/{topic.key_name}/{codec.dds_type_name(topic.type)}/*"
+
+
+def graph_keys(identity: str, domain_id: int) -> list[str]:
+    """The rmw_zenoh tokens ``identity`` may declare: its node's, and an ``MP`` / ``MS``
+    token per topic it owns / reads (``services.bus.ros_graph`` has the layout)."""
+    node = f"{mangle(ROOT)}/{mangle(ROOT)}/{ros_node_name(identity)}"
+    ids = f"{ADMIN_SPACE}/{domain_id}/*/*/*"
+    keys = [f"{ids}/{NODE}/{node}"]
+    for kind, topics in ((PUBLISHER, schema.owned_by(identity)),
+                         (SUBSCRIPTION, schema.read_by(identity))):
+        keys += [f"{ids}/{kind}/{node}/{mangle(t.name)}/{mangle(codec.dds_type_name(t.type))}/*/*"
+                 for t in topics]
+    return keys
+
+
+def advanced_keys(topic: schema.Topic, domain_id: int) -> str:
+    """Where Zenoh's advanced subscribers of ``topic`` ask for history and recovery, and see
+    publishers (``<key>/@adv/...``; '@adv' is a verbatim chunk, so ``/**`` alone misses it)."""
+    return f"{domain_id}/{topic.key_name}/**/@adv/**"
+
+
+def cache_keys(topic: schema.Topic, domain_id: int) -> str:
+    """The owner's advanced-publisher keys: cache queryable, token, heartbeats."""
+    return f"{put_key(topic, domain_id)}/@adv/pub/**"
+
+
+def _latched_rules(identity: str, domain_id: int) -> list[dict[str, Any]]:
+    """The rules of the advanced publisher and subscriber of TRANSIENT_LOCAL topics."""
+    owned = [t for t in schema.owned_by(identity) if t.qos.transient_local]
+    read = [t for t in schema.read_by(identity) if t.qos.transient_local]
+    return [
+        _rule(f"{identity}/cache", ["declare_queryable", "liveliness_token", "put"], "ingress",
+              (cache_keys(t, domain_id) for t in owned)),
+        _rule(f"{identity}/cache-reply", ["reply"], "ingress",
+              (put_key(t, domain_id) for t in owned)),
+        _rule(f"{identity}/cache-asked", ["query", "declare_subscriber"], "egress",
+              (advanced_keys(t, domain_id) for t in owned)),
+        _rule(f"{identity}/history", ["query", "declare_subscriber", "liveliness_query",
+                                      "declare_liveliness_subscriber"], "ingress",
+              (advanced_keys(t, domain_id) for t in read)),
+        _rule(f"{identity}/history-in", ["reply"], "egress",
+              (data_keys(t, domain_id) for t in read)),
+        _rule(f"{identity}/heartbeat", ["put", "liveliness_token"], "egress",
+              (advanced_keys(t, domain_id) for t in read)),
+        _rule(f"{identity}/detected", ["liveliness_token"], "ingress",
+              (f"{domain_id}/{t.key_name}/**/@adv/sub/**" for t in read)),
+    ]
+
+
+def _graph_rules(identity: str, domain_id: int) -> list[dict[str, Any]]:
+    """Its own rmw_zenoh tokens; the whole graph for the operator and the viewer."""
+    rules = [_rule(f"{identity}/graph", ["liveliness_token"], "ingress",
+                   graph_keys(identity, domain_id))]
+    if identity in GRAPH_VIEWERS:
+        graph = [f"{ADMIN_SPACE}/{domain_id}/**"]
+        rules += [_rule(f"{identity}/see-graph", ["liveliness_token"], "egress", graph),
+                  _rule(f"{identity}/ask-graph",
+                        ["liveliness_query", "declare_liveliness_subscriber"], "ingress", graph)]
+    return rules
 
 
 def _rule(rule_id: str, messages: Sequence[str], flow: str, keys: Iterable[str]) -> dict:
@@ -83,6 +173,16 @@ def identity_rules(identity: str, domain_id: int = 0) -> list[dict[str, Any]]:
         _rule(f"{identity}/ask-alive", ["liveliness_query", "declare_liveliness_subscriber"],
               "ingress", [alive_all]),
     ]
+    log_own = [f"{LOG_PREFIX}/{domain_id}/{identity}/**"]
+    if identity == schema.RECORDER:  # serves the mission's log to restarted services
+        log_all = [f"{LOG_PREFIX}/{domain_id}/**"]
+        rules += [_rule("recorder/log-serve", ["declare_queryable", "reply"], "ingress", log_all),
+                  _rule("recorder/log-asked", ["query"], "egress", log_all)]
+    else:  # a restarted identity reads its own part of the log (mission_log.topics_of)
+        rules += [_rule(f"{identity}/log-ask", ["query"], "ingress", log_own),
+                  _rule(f"{identity}/log-answer", ["reply", "declare_queryable"], "egress",
+                        log_own)]
+    rules += _graph_rules(identity, domain_id) + _latched_rules(identity, domain_id)
     return [r for r in rules if r["key_exprs"]]
 
 

@@ -9,6 +9,13 @@ whose publisher is known (the GID of rmw_zenoh's attachment) goes to the channel
 (topic, publisher), whose metadata also holds ``publisher_gid``: a topic written by two
 publishers has two channels (MCAP and rosbag2 readers merge them by topic).
 
+When the writer closes it adds rosbag2's own metadata record, as rosbag2_storage_mcap does
+(``MCAPStorage::update_metadata``, ros2/rosbag2 ``rosbag2_storage_mcap/src/mcap_storage.cpp``:
+a Metadata record named ``rosbag2`` whose ``serialized_metadata`` is the YAML of
+``rosbag2_storage::BagMetadata`` version 9, as ``rosbag2_storage/yaml.hpp`` encodes it, plus
+``ROS_DISTRO``): storage id, duration, start, message counts per topic with type, QoS and
+type hash, the file, and the ROS distro of the bus (``EIS_ROS_DISTRO``).
+
 Chunks are zstd-compressed and closed when they hold :data:`CHUNK_SIZE_BYTES` of messages or
 span :data:`CHUNK_SPAN_NS` of log time, whichever comes first, and the file is flushed after
 each chunk, so a process killed with SIGKILL loses at most the chunk in progress (under a
@@ -47,6 +54,7 @@ from mcap.records import Channel, Chunk, Footer, Header, Message, Schema
 from mcap.writer import CompressionType, Writer
 
 from services.bus import codec, schema
+from services.bus.ros_graph import Distro, DistroError
 from services.bus.schema import Topic
 
 log = logging.getLogger(__name__)
@@ -89,6 +97,74 @@ def qos_profiles_yaml(topic: Topic) -> str:
     )
 
 
+ROSBAG2_RECORD = "rosbag2"  # rosbag2_storage_mcap's metadata record name
+ROSBAG2_METADATA_VERSION = 9  # rosbag2_storage BagMetadata::version on Jazzy
+
+
+def _yaml(value: object, indent: int = 0) -> str:
+    """A small YAML emitter for rosbag2's metadata: dicts, lists, str, int, bool."""
+    pad = " " * indent
+    if isinstance(value, dict):
+        if not value:
+            return " {}\n"
+        return "\n" + "".join(f"{pad}{k}:{_yaml(v, indent + 2)}" for k, v in value.items())
+    if isinstance(value, list):
+        if not value:
+            return " []\n"
+        items = ""
+        for item in value:
+            body = _yaml(item, indent + 2)
+            if body.startswith("\n"):  # a mapping: its first key follows the dash
+                items += f"{pad}- " + body[1 + indent + 2:]
+            else:
+                items += f"{pad}-{body}"
+        return "\n" + items
+    if isinstance(value, bool):
+        return f" {str(value).lower()}\n"
+    if isinstance(value, int):
+        return f" {value}\n"
+    return " " + '"' + str(value).replace("\\", "\\\\").replace('"', '\\"') + '"\n'
+
+
+def _qos_v9(topic: Topic) -> dict[str, object]:
+    """One offered QoS profile as rosbag2 9 writes it (``rosbag2_storage/src/qos.cpp``)."""
+    zero = {"sec": 0, "nsec": 0}
+    return {"history": "keep_last", "depth": topic.qos.depth,
+            "reliability": "reliable" if topic.qos.reliable else "best_effort",
+            "durability": "transient_local" if topic.qos.transient_local else "volatile",
+            "deadline": zero, "lifespan": zero, "liveliness": "automatic",
+            "liveliness_lease_duration": zero, "avoid_ros_namespace_conventions": False}
+
+
+def rosbag2_metadata(file_name: str, topics: list[tuple[Topic, int]], start_ns: int,
+                     end_ns: int, ros_distro: str) -> str:
+    """rosbag2's ``serialized_metadata`` YAML (``convert<BagMetadata>::encode``)."""
+    duration = {"nanoseconds": max(0, end_ns - start_ns)}
+    start = {"nanoseconds_since_epoch": start_ns}
+    count = sum(n for _, n in topics)
+    entries = [{"topic_metadata": {"name": t.name, "type": t.type,
+                                   "serialization_format": MESSAGE_ENCODING,
+                                   "offered_qos_profiles": [_qos_v9(t)],
+                                   "type_description_hash": codec.type_hash(t.type)},
+                "message_count": n} for t, n in topics]
+    node = {"version": ROSBAG2_METADATA_VERSION, "storage_identifier": "mcap",
+            "duration": duration, "starting_time": start, "message_count": count,
+            "topics_with_message_count": entries, "compression_format": "",
+            "compression_mode": "", "relative_file_paths": [file_name],
+            "files": [{"path": file_name, "starting_time": start, "duration": duration,
+                       "message_count": count}],
+            "custom_data": {}, "ros_distro": ros_distro}
+    return _yaml(node).lstrip("\n")
+
+
+def _bus_distro() -> str:
+    """The distro of the bus configuration (``EIS_ROS_DISTRO``), as the recorder runs."""
+    try:
+        return Distro.from_env().name
+    except DistroError:
+        return Distro().name
+
+
 class McapRecordingWriter:
     """Writes CDR payloads of contract topics to an MCAP file in rosbag2's layout.
 
@@ -123,6 +199,9 @@ class McapRecordingWriter:
         self.message_count = 0
         self.payload_bytes = 0
         self.chunk_count = 0
+        # for the rosbag2 record: messages per topic, first and last log time
+        self._counts: dict[str, tuple[Topic, int]] = {}
+        self._span_ns: tuple[int, int] | None = None
 
     def __enter__(self) -> McapRecordingWriter:
         return self
@@ -173,6 +252,9 @@ class McapRecordingWriter:
         )
         self.message_count += 1
         self.payload_bytes += len(data)
+        self._counts[topic.name] = (topic, self._counts.get(topic.name, (topic, 0))[1] + 1)
+        first, last = self._span_ns or (log_time_ns, log_time_ns)
+        self._span_ns = (min(first, log_time_ns), max(last, log_time_ns))
         self._chunk_bytes += len(data) + _MESSAGE_OVERHEAD
         if self._chunk_start_ns is None:
             self._chunk_start_ns = log_time_ns
@@ -206,6 +288,15 @@ class McapRecordingWriter:
         )
         return self._channel_ids[key]
 
+    def _add_rosbag2_record(self) -> None:
+        """rosbag2's metadata record of everything written (see the module docstring)."""
+        start_ns, end_ns = self._span_ns or (0, 0)
+        text = rosbag2_metadata(self.path.name, sorted(self._counts.values(),
+                                                       key=lambda tc: tc[0].name),
+                                start_ns, end_ns, _bus_distro())
+        self._mcap.add_metadata(ROSBAG2_RECORD, {"serialized_metadata": text,
+                                                 "ROS_DISTRO": _bus_distro()})
+
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """Write an MCAP metadata record (e.g. how each service was started) at once."""
         if self._closed:
@@ -227,6 +318,7 @@ class McapRecordingWriter:
         if self._closed:
             return
         try:
+            self._add_rosbag2_record()
             self._mcap.finish()
             if self._chunk_start_ns is not None:
                 self.chunk_count += 1

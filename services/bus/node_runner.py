@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import threading
 import time
 from collections import Counter
@@ -17,10 +18,11 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+from services.bus import codec, mission_log, schema
 from services.bus.cli_args import bus_config
 from services.bus.lifecycle import setup_logging, stop_on_signals
 from services.bus.schema import Topic
-from services.bus.zenoh_bus import Bus, BusConfig, Inbox, Received
+from services.bus.zenoh_bus import Bus, BusConfig, Inbox, Meta, Received
 
 log = logging.getLogger(__name__)
 
@@ -133,19 +135,105 @@ def run_handler(
         if missing:
             log.error("gave up waiting for %s after %.0f s", sorted(missing), wait_s)
             return 1
-        _publish(bus, _safely(handler.name, lambda _: handler.start(), None))
+        out = _Outbox(bus)
+        seen: set[tuple] = set()
+        if os.environ.get(RECOVER_ENV) == "1":
+            recovered = recover(handler, bus, out)
+            if recovered is None:
+                return 1
+            seen = recovered
+        else:
+            out.publish(_safely(handler.name, lambda _: handler.start(), None))
         next_tick = time.monotonic() + TICK_S
         while not stop.is_set():
             item = inbox.get(timeout_s=max(0.0, next_tick - time.monotonic()))
+            if item is not None and seen and _live_key(item) in seen:
+                seen.discard(_live_key(item))  # had it from the log already
+                item = None
             if item is not None:
-                _publish(bus, _safely(handler.name, handler.handle, item))
+                out.publish(_safely(handler.name, handler.handle, item))
             if time.monotonic() >= next_tick:
-                _publish(bus, _safely(handler.name, handler.tick, time.monotonic()))
+                out.publish(_safely(handler.name, handler.tick, time.monotonic()))
                 next_tick = time.monotonic() + TICK_S
             if getattr(handler, "finished", False):
                 time.sleep(0.2)  # let the last messages leave before the session closes
                 break
     return 0
+
+
+RECOVER_ENV = "EIS_RECOVER"  # "1": this process restarts a crashed service (eis up sets it)
+
+
+def _is_heartbeat(out: Output) -> bool:
+    return out.topic is schema.ROBOT_COMMAND and getattr(out.msg, "action", "") == "heartbeat"
+
+
+class _Outbox:
+    """Publishes a handler's outputs, except the first ``skip[topic]`` of each topic: what a
+    restarted service's handler produces again for inputs its first life had handled
+    (heartbeats are wall-clock liveness, never skipped nor counted)."""
+
+    def __init__(self, bus: Bus) -> None:
+        self.bus = bus
+        self.skip: Counter[str] = Counter()
+
+    def publish(self, outputs: Sequence[Output]) -> None:
+        for o in outputs:
+            if self.skip[o.topic.name] > 0 and not _is_heartbeat(o):
+                self.skip[o.topic.name] -= 1
+                continue
+            self.bus.publish(o.topic, o.msg)
+
+
+def _live_key(item: Received) -> tuple:
+    return mission_log.LogEntry(item.topic.name, bytes(item.payload), item.meta.seq,
+                                item.meta.source_ts_ns, item.meta.gid).key()
+
+
+def recover(handler: Handler, bus: Bus, out: _Outbox) -> set[tuple] | None:
+    """A restarted service: rebuild the handler's state from the mission's log before it
+    rejoins (``services.bus.mission_log``): start it, feed it every logged input in
+    recording order, and publish nothing it published in its first life (the log holds
+    those too). Returns the keys of the logged inputs (a live copy of one is skipped), or
+    None when no recorder answered."""
+    identity = bus.config.user or handler.name
+    t0 = time.monotonic()
+    entries = mission_log.fetch(bus.session, bus.config.domain_id, identity)
+    if entries is None:
+        log.error("%s: no recorder answered the log query: cannot recover", handler.name)
+        return None
+    own = {t.name for t in handler.outputs}
+    inputs = {t.name: t for t in handler.inputs}
+    for e in entries:
+        if e.topic in own and not (e.topic == schema.ROBOT_COMMAND.name
+                                   and _logged_heartbeat(e.payload)):
+            out.skip[e.topic] += 1
+    already = sum(out.skip.values())
+    out.publish(_safely(handler.name, lambda _: handler.start(), None))
+    seen: set[tuple] = set()
+    for e in entries:
+        topic = inputs.get(e.topic)
+        if topic is None:
+            continue
+        try:
+            msg = codec.decode(e.payload, topic.type)
+        except codec.CodecError as exc:
+            log.error("%s: logged %s does not decode (%s): skipped", handler.name, e.topic, exc)
+            continue
+        meta = Meta(e.topic, "", len(e.payload), 0, e.seq, e.source_ts_ns, e.gid)
+        out.publish(_safely(handler.name, handler.handle, Received(topic, msg, meta, e.payload)))
+        seen.add(e.key())
+    log.info("%s recovered from %d logged messages in %.2f s (%d outputs it had sent made "
+             "again and not re-sent, %d still to come)", handler.name, len(entries),
+             time.monotonic() - t0, already - sum(out.skip.values()), sum(out.skip.values()))
+    return seen
+
+
+def _logged_heartbeat(payload: bytes) -> bool:
+    try:
+        return codec.decode(payload, schema.ROBOT_COMMAND.type).action == "heartbeat"
+    except codec.CodecError:
+        return False
 
 
 def _safely(name: str, fn: Any, arg: Any) -> Sequence[Output]:

@@ -5,9 +5,14 @@ names a topic or its type. Types are ROS 2 names (``pkg/msg/Type``); custom ones
 ``services/bus/msg/*.msg`` as ``eis_msgs/msg/<File>``.
 
 Each topic names its one publishing identity (``owner``: a service, or ``operator`` for the
-e-stop) and the identities that read it (the recorder reads every topic; ``operator`` is also
-``eis up`` following the mission). ``services.bus.access`` turns this into the hub's access
-control: an identity may put only on the topics it owns and subscribe only to those it reads.
+e-stop) and the identities that read it (the recorder and the viewer read every topic;
+``operator`` is also ``eis up`` following the mission). ``services.bus.access`` turns this into
+the hub's access control: an identity may put only on the topics it owns and subscribe only to
+those it reads.
+
+QoS is what rmw_zenoh announces in its graph tokens and does on the wire
+(``services.bus.ros_graph``): maps, regions and camera intrinsics are TRANSIENT_LOCAL (depth 1,
+as map_server and camera drivers offer them), so a late joiner gets the last one at once.
 """
 
 from __future__ import annotations
@@ -22,19 +27,28 @@ class Qos:
     reliable: bool = True
     block: bool = True  # CongestionControl.BLOCK: the sender waits rather than drop (FACTS.md)
     express: bool = False
+    # TRANSIENT_LOCAL: the publisher keeps its last ``depth`` samples for late joiners
+    # (Zenoh's advanced publisher cache, as rmw_zenoh does); else VOLATILE
+    transient_local: bool = False
+    depth: int = 10  # history keep-last depth announced in the graph
 
 
 RELIABLE = Qos()
 BEST_EFFORT = Qos(reliable=False, block=False, express=True)
+LATCHED = Qos(transient_local=True, depth=1)
 
 
 # The services of the stack: what `eis up` starts and what compose runs (one source of truth).
 # Each is run as `eis service NAME`; robot_io also takes `--backend`.
 SERVICES: tuple[str, ...] = ("recorder", "robot_io", "mapper", "perception", "planner")
+# The live view for Foxglove: started only on request (`eis up --view`, compose's `viewer`);
+# it reads every topic and publishes none.
+VIEWER = "viewer"
+OPTIONAL_SERVICES: tuple[str, ...] = (VIEWER,)
 # The person (or `eis up` on their behalf): sets and releases the e-stop, follows the mission.
 OPERATOR = "operator"
 # Every identity that may hold credentials on the bus.
-IDENTITIES: tuple[str, ...] = (*SERVICES, OPERATOR)
+IDENTITIES: tuple[str, ...] = (*SERVICES, *OPTIONAL_SERVICES, OPERATOR)
 RECORDER = "recorder"
 
 
@@ -60,7 +74,7 @@ def _t(
     qos: Qos = RELIABLE,
 ) -> Topic:
     return Topic(name=name, type=type_, qos=qos, doc=doc, owner=owner,
-                 readers=(RECORDER, *readers))
+                 readers=(RECORDER, VIEWER, *readers))
 
 
 _PERCEIVE = ("mapper", "perception")
@@ -71,7 +85,7 @@ IMAGE = _t("/camera/image_raw", "sensor_msgs/msg/Image", "head camera, rgb8", "r
 DEPTH = _t("/camera/depth", "sensor_msgs/msg/Image", "depth registered to the image, 32FC1 m",
            "robot_io", ("perception",))
 CAMERA_INFO = _t("/camera/camera_info", "sensor_msgs/msg/CameraInfo", "camera intrinsics",
-                 "robot_io", ("perception",))
+                 "robot_io", ("perception",), qos=LATCHED)
 ODOM = _t("/odom", "nav_msgs/msg/Odometry", "odometry, frame odom -> base_link", "robot_io")
 TF = _t("/tf", "tf2_msgs/msg/TFMessage", "map->odom->base_link->laser/camera transforms",
         "robot_io", _PERCEIVE)
@@ -84,9 +98,9 @@ ROBOT_COMMAND = _t("/robot/command", "eis_msgs/msg/RobotCommand", "actions for r
 ESTOP = _t("/robot/estop", "std_msgs/msg/Bool", "emergency stop: true halts the robot",
            OPERATOR, ("robot_io", "planner"))
 MAP = _t("/map", "nav_msgs/msg/OccupancyGrid", "free-space grid, stamped with the last scan",
-         "mapper", ("planner", OPERATOR))
+         "mapper", ("planner", OPERATOR), qos=LATCHED)
 REGIONS = _t("/mapper/regions", "eis_msgs/msg/RegionArray", "unknown regions + entry points",
-             "mapper", ("planner",))
+             "mapper", ("planner",), qos=LATCHED)
 CANDIDATES = _t("/perception/candidates", "eis_msgs/msg/CandidateArray", "object candidates",
                 "perception", ("planner",))
 PERCEPTION_MARKERS = _t(

@@ -1,11 +1,20 @@
-"""Typed publish/subscribe over Eclipse Zenoh with rmw_zenoh's keys and attachments.
+"""Typed publish/subscribe over Eclipse Zenoh with rmw_zenoh's keys, attachments and graph.
 
-Data keys are ``<domain>/<topic>/<pkg>::msg::dds_::<Type>_/RIHS01_<hash>`` and every sample
-carries rmw_zenoh's 33-byte attachment (sequence, source timestamp, GID), so ROS 2 nodes on
-rmw_zenoh read our topics and we read theirs. Subscribers match ``<domain>/<topic>/**`` and
-accept any type hash of the expected type name (Humble and Jazzy hashes differ); a sample of
-another type name, one that does not decode, or a malformed attachment is logged once per
-topic with its size and error, counted, and dropped.
+Data keys are ``<domain>/<topic>/<pkg>::msg::dds_::<Type>_/<type hash>`` with the type hash of
+the configured ROS 2 distro (``EIS_ROS_DISTRO``: ``RIHS01_<sha256>`` on Jazzy and later,
+``TypeHashNotSupported`` on Humble; ``services.bus.ros_graph``), and every sample carries
+rmw_zenoh's 33-byte attachment (sequence, source timestamp = the wall clock at publish, GID),
+so ROS 2 nodes on rmw_zenoh read our topics and we read theirs. Each session is one rmw_zenoh
+node in the ROS graph: it declares rmw_zenoh's liveliness tokens for itself, each publisher
+and each subscription, and a publisher's GID is derived from its token as rmw_zenoh does.
+TRANSIENT_LOCAL topics use Zenoh's advanced publisher (a cache of the last ``depth`` samples,
+publisher detection, sporadic heartbeats) and advanced subscriber (history of late-detected
+publishers, recovery), with rmw_zenoh's settings, so a late joiner gets the last map at once.
+
+Subscribers match ``<domain>/<topic>/**`` and accept any type hash of the expected type name
+(Humble and Jazzy hashes differ); a sample of another type name, one that does not decode, or
+a malformed attachment (also the key-named layout of old rmw_zenoh releases) is logged once
+per topic with its size and error, counted, and dropped.
 
 The default session is an embedded peer without multicast, listening on an ephemeral loopback
 port and connecting to one hub endpoint (``tcp/127.0.0.1:7447``); ``connect`` or the
@@ -30,8 +39,17 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import zenoh
+import zenoh.ext
 
-from services.bus import codec, stamps
+from services.bus import codec
+from services.bus.ros_graph import (
+    PUBLISHER,
+    SUBSCRIPTION,
+    Distro,
+    Entity,
+    RosNode,
+    ros_node_name,
+)
 from services.bus.schema import Topic
 
 log = logging.getLogger(__name__)
@@ -40,6 +58,12 @@ DEFAULT_HUB = "tcp/127.0.0.1:7447"
 ATTACHMENT_FORMAT = "<qqB"  # sequence number, source timestamp (ns), GID length
 ATTACHMENT_SIZE = struct.calcsize(ATTACHMENT_FORMAT) + 16
 ALIVE_PREFIX = "eis/@alive"
+# zenoh-ext serialization of the string "sequence_number" (LEB128 length, bytes): how the
+# key-named attachment of rmw_zenoh_cpp before Jazzy 0.2.4 / Humble 0.1.2 / Kilted 0.6.0 begins
+OLD_ATTACHMENT_PREFIX = b"\x0fsequence_number"
+# rmw_zenoh's period of the sporadic heartbeat of a RELIABLE + TRANSIENT_LOCAL publisher
+# (release/jazzy/rmw_zenoh_cpp src/detail/rmw_publisher_data.cpp:49,123-131)
+HEARTBEAT_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -59,11 +83,15 @@ class BusConfig:
     password_file: str | None = None
     # a client waits this long for the hub (compose starts every container at once)
     connect_timeout_ms: int = 10_000
+    # the ROS 2 distro of the peers: type hashes in keys and graph tokens (ros_graph); every
+    # config made in a process takes EIS_ROS_DISTRO unless given one
+    distro: Distro = field(default_factory=Distro.from_env)
 
     @classmethod
     def from_env(cls, connect: str | None = None, domain_id: int | None = None) -> BusConfig:
-        """Config from CLI flags, then ``ZENOH_CONFIG`` / ``EIS_CONNECT`` / ``ROS_DOMAIN_ID``
-        and the credentials ``EIS_ZENOH_USER`` / ``EIS_ZENOH_PASSWORD_FILE``."""
+        """Config from CLI flags, then ``ZENOH_CONFIG`` / ``EIS_CONNECT`` / ``ROS_DOMAIN_ID``,
+        the distro ``EIS_ROS_DISTRO`` (``ros_graph.DistroError`` if it cannot be spoken) and
+        the credentials ``EIS_ZENOH_USER`` / ``EIS_ZENOH_PASSWORD_FILE``."""
         endpoint = connect or os.environ.get("EIS_CONNECT") or DEFAULT_HUB
         domain = domain_id if domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID", 0))
         user = os.environ.get("EIS_ZENOH_USER") or None
@@ -74,11 +102,13 @@ class BusConfig:
             config_file=os.environ.get("ZENOH_CONFIG") or None,
             user=user,
             password_file=os.environ.get("EIS_ZENOH_PASSWORD_FILE") or None,
+            distro=Distro.from_env(),
         )
 
     def hub(self, endpoint: str) -> BusConfig:
         """The config of the hub (a Zenoh router) listening on ``endpoint``."""
-        return BusConfig(connect=(), listen=(endpoint,), mode="router", domain_id=self.domain_id)
+        return BusConfig(connect=(), listen=(endpoint,), mode="router", domain_id=self.domain_id,
+                         distro=self.distro)
 
     def zenoh_config(self) -> zenoh.Config:
         """The Zenoh configuration object for this session.
@@ -113,14 +143,18 @@ class BusConfig:
         return password
 
 
-def data_key(domain_id: int, topic_name: str, type_name: str) -> str:
-    """rmw_zenoh's data key of a topic."""
+def data_key(domain_id: int, topic_name: str, type_name: str,
+             distro: Distro | None = None) -> str:
+    """rmw_zenoh's data key of a topic, with the type hash of ``distro`` (default Jazzy's)
+    (release/jazzy/rmw_zenoh_cpp src/detail/liveliness_utils.cpp:87-93)."""
     name = topic_name.strip("/")
-    return f"{domain_id}/{name}/{codec.dds_type_name(type_name)}/{codec.type_hash(type_name)}"
+    type_hash = (distro or Distro()).type_hash(type_name)
+    return f"{domain_id}/{name}/{codec.dds_type_name(type_name)}/{type_hash}"
 
 
 def gid_for(node_name: str, topic_name: str) -> bytes:
-    """A stable 16-byte publisher GID (deterministic, so lockstep recordings match)."""
+    """A fixed 16-byte GID per (node, topic), for writers without a graph token (robot_io's
+    cmd_vel to a robot, tests). Bus publishers carry rmw_zenoh's GID of their token instead."""
     return hashlib.sha256(f"{node_name}:{topic_name}".encode()).digest()[:16]
 
 
@@ -130,7 +164,12 @@ def pack_attachment(seq: int, source_ts_ns: int, gid: bytes) -> bytes:
 
 
 def unpack_attachment(raw: bytes) -> tuple[int, int, bytes]:
-    """(sequence, source timestamp ns, GID) of an attachment; ValueError if malformed."""
+    """(sequence, source timestamp ns, GID) of an attachment; ValueError if malformed, with
+    its own message for the key-named layout of old rmw_zenoh releases."""
+    if raw.startswith(OLD_ATTACHMENT_PREFIX):
+        raise ValueError("attachment in the key-named layout of rmw_zenoh_cpp before Jazzy "
+                         "0.2.4 / Humble 0.1.2 / Kilted 0.6.0: not supported, upgrade the "
+                         "sender's rmw_zenoh_cpp")
     if len(raw) != ATTACHMENT_SIZE:
         raise ValueError(f"attachment of {len(raw)} bytes, expected {ATTACHMENT_SIZE}")
     seq, ts_ns, gid_len = struct.unpack_from(ATTACHMENT_FORMAT, raw)
@@ -163,52 +202,77 @@ class Received:
 
 
 class Publisher:
-    """Publishes messages of one topic, with rmw_zenoh's attachment."""
+    """Publishes messages of one topic, with rmw_zenoh's attachment.
+
+    A TRANSIENT_LOCAL topic gets Zenoh's advanced publisher as rmw_zenoh declares it
+    (release/jazzy/rmw_zenoh_cpp src/detail/rmw_publisher_data.cpp:118-132): a cache of the
+    last ``depth`` samples, publisher detection (a liveliness token under ``@adv/pub``) and,
+    when reliable, a sporadic heartbeat every 0.5 s for the subscribers' miss recovery.
+    """
 
     def __init__(self, session: zenoh.Session, topic: Topic, key: str, gid: bytes) -> None:
         self.topic = topic
         self.key = key
-        self._gid = gid
+        self.gid = gid
         self._seq = 0
         self._lock = threading.Lock()
-        self._pub = session.declare_publisher(
-            key,
-            congestion_control=(
+        options: dict[str, Any] = {
+            "congestion_control": (
                 zenoh.CongestionControl.BLOCK if topic.qos.block else zenoh.CongestionControl.DROP
             ),
-            reliability=(
+            "reliability": (
                 zenoh.Reliability.RELIABLE if topic.qos.reliable else zenoh.Reliability.BEST_EFFORT
             ),
-            express=topic.qos.express,
-        )
+            "express": topic.qos.express,
+        }
+        self._advanced = topic.qos.transient_local
+        if self._advanced:
+            miss = (zenoh.ext.MissDetectionConfig(heartbeat=None, sporadic_heartbeat=HEARTBEAT_S)
+                    if topic.qos.reliable else None)
+            self._pub: Any = zenoh.ext.declare_advanced_publisher(
+                session, key, cache=zenoh.ext.CacheConfig(topic.qos.depth),
+                sample_miss_detection=miss, publisher_detection=True, **options)
+        else:
+            self._pub = session.declare_publisher(key, **options)
 
     def publish(self, msg: Any, source_ts_ns: int | None = None) -> bytes:
-        """Encode and send ``msg``; returns the CDR payload that was sent."""
+        """Encode and send ``msg``; returns the CDR payload that was sent.
+
+        The attachment's source timestamp is the wall clock now, as rmw_zenoh's
+        (``get_system_time_in_ns`` at publish, rmw_publisher_data.cpp:309), unless given.
+        """
         if msg.__msgtype__ != self.topic.type:
             raise TypeError(f"{self.topic.name} carries {self.topic.type}, not {msg.__msgtype__}")
         payload = codec.encode(msg)
-        self.publish_raw(payload, source_ts_ns if source_ts_ns is not None else _stamp(msg))
+        self.publish_raw(payload, source_ts_ns if source_ts_ns is not None else time.time_ns())
         return payload
 
     def matched(self) -> bool:
-        """Whether Zenoh knows a subscriber of this key now (a put with none is dropped)."""
-        return bool(self._pub.matching_status.matching)
+        """Whether Zenoh knows a subscriber of this key now (a put with none is dropped).
+
+        An advanced publisher has no matching status; its cache serves whoever joins later.
+        """
+        return True if self._advanced else bool(self._pub.matching_status.matching)
 
     def publish_raw(self, payload: bytes, source_ts_ns: int) -> None:
         """Send an already encoded payload (replay)."""
         with self._lock:
             self._seq += 1
-            attachment = pack_attachment(self._seq, source_ts_ns, self._gid)
+            attachment = pack_attachment(self._seq, source_ts_ns, self.gid)
             self._pub.put(payload, attachment=attachment)
 
-
-def _stamp(msg: Any) -> int:
-    ts = stamps.message_stamp_ns(msg)
-    return ts if ts is not None else time.time_ns()
+    def undeclare(self) -> None:
+        """Undeclare the Zenoh publisher (and the advanced one's cache and token)."""
+        self._pub.undeclare()
 
 
 class Bus:
-    """One Zenoh session of a node: typed publishers, subscribers, liveliness.
+    """One Zenoh session of a node: typed publishers, subscribers, liveliness, ROS graph.
+
+    Unless it is a router (the hub), the session is one rmw_zenoh node of the ROS graph,
+    named after its authenticated identity (``config.user``; the only name the hub's access
+    control lets it declare) or else ``node_name``: its node token is declared now, a
+    publisher's or subscription's token with the endpoint (``graph`` lists them).
 
     Use as a context manager (or call :meth:`close`): an unclosed session keeps the
     interpreter alive at exit.
@@ -224,6 +288,20 @@ class Bus:
         self._publishers: dict[str, Publisher] = {}
         self._tokens: list[Any] = []
         self._closed = False
+        self.ros: RosNode | None = None
+        self.graph: list[Entity] = []  # the tokens this session declared, in order
+        if config.mode != "router":
+            zid = str(self._session.info.zid())
+            name = ros_node_name(config.user or node_name)
+            self.ros = RosNode(config.domain_id, zid, name, config.distro)
+            self._declare_token(self.ros.node)
+
+    def _declare_token(self, entity: Entity) -> None:
+        self._tokens.append(self._session.liveliness().declare_token(entity.key))
+        self.graph.append(entity)
+
+    def _endpoint(self, kind: str, topic: Topic) -> Entity | None:
+        return self.ros.endpoint(kind, topic) if self.ros is not None else None
 
     def __enter__(self) -> Bus:
         return self
@@ -239,10 +317,12 @@ class Bus:
     def publisher(self, topic: Topic) -> Publisher:
         """The publisher of ``topic`` (one per topic per bus)."""
         if topic.name not in self._publishers:
-            key = data_key(self.config.domain_id, topic.name, topic.type)
-            self._publishers[topic.name] = Publisher(
-                self._session, topic, key, gid_for(self.node_name, topic.name)
-            )
+            key = data_key(self.config.domain_id, topic.name, topic.type, self.config.distro)
+            entity = self._endpoint(PUBLISHER, topic)
+            gid = entity.gid if entity else gid_for(self.node_name, topic.name)
+            self._publishers[topic.name] = Publisher(self._session, topic, key, gid)
+            if entity is not None:  # the token after the publisher, as rmw_zenoh (:161-165)
+                self._declare_token(entity)
         return self._publishers[topic.name]
 
     def publish(self, topic: Topic, msg: Any, source_ts_ns: int | None = None) -> bytes:
@@ -255,7 +335,8 @@ class Bus:
         """Call ``callback`` with each valid message of ``topic`` (in Zenoh's thread).
 
         With ``raw``, the message is not decoded (``Received.msg`` is None) but the type
-        name is still checked; the recorder uses this.
+        name is still checked; the recorder uses this. The subscription's graph token follows
+        the subscriber, as rmw_zenoh (rmw_subscription_data.cpp:239-261).
         """
         prefix = f"{self.config.domain_id}/{topic.key_name}/"
         expected_type = codec.dds_type_name(topic.type)
@@ -269,7 +350,28 @@ class Bus:
             if received is not None:
                 callback(received)
 
-        self._subscribers.append(self._session.declare_subscriber(f"{prefix}**", on_sample))
+        self._subscribers.append(self._declare_subscriber(topic, f"{prefix}**", on_sample))
+        entity = self._endpoint(SUBSCRIPTION, topic)
+        if entity is not None:
+            self._declare_token(entity)
+
+    def _declare_subscriber(
+        self, topic: Topic, key: str, on_sample: Callable[[zenoh.Sample], None]
+    ) -> Any:
+        """A plain subscriber, or for a TRANSIENT_LOCAL topic Zenoh's advanced subscriber as
+        rmw_zenoh declares it (release/jazzy/rmw_zenoh_cpp src/detail/
+        rmw_subscription_data.cpp:192-208): subscriber detection, the history of every
+        publisher it detects (late joiners get the cached samples), heartbeat recovery when
+        reliable."""
+        if not topic.qos.transient_local:
+            return self._session.declare_subscriber(key, on_sample)
+        history = zenoh.ext.HistoryConfig(detect_late_publishers=True,
+                                          max_samples=topic.qos.depth)
+        recovery = (zenoh.ext.RecoveryConfig(periodic_queries=None, heartbeat=True)
+                    if topic.qos.reliable else None)
+        return zenoh.ext.declare_advanced_subscriber(
+            self._session, key, on_sample, history=history, recovery=recovery,
+            subscriber_detection=True)
 
     def _receive(
         self, topic: Topic, prefix: str, expected_type: str, sample: zenoh.Sample, raw: bool
@@ -342,6 +444,8 @@ class Bus:
             token.undeclare()
         for sub in self._subscribers:
             sub.undeclare()
+        for pub in self._publishers.values():
+            pub.undeclare()
         self._session.close()
 
 

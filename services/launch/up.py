@@ -32,11 +32,12 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import NoReturn
+from typing import NoReturn, TextIO
 
 from services.bus import access, codec, schema
 from services.bus.lifecycle import setup_logging, stop_on_signals
 from services.bus.limits import grid_problem
+from services.bus.node_runner import RECOVER_ENV
 from services.bus.summary_check import summary_json_problem
 from services.bus.zenoh_bus import Bus, BusConfig, Inbox, Publisher
 from services.launch import credentials
@@ -50,6 +51,9 @@ LOSSES = ("none", "soft", "hard")
 PLANNERS = ("eis", "greedy")
 # what eis up follows (as the operator): progress lines, the map and the summary
 FOLLOWED = (schema.SUMMARY, schema.PLAN, schema.ROBOT_STATUS, schema.MAP)
+RESTARTABLE = ("mapper", "perception", "planner", "viewer")  # rebuilt from the log
+MAX_RESTARTS = 3  # per service and mission
+RESTART_BACKOFF_S = 0.5  # doubled after each restart
 ESTOP_MATCH_S = 1.0  # how long a failing launcher waits for robot_io's e-stop subscriber
 ESTOP_HALT_S = 0.5  # what robot_io gets to halt on the e-stop before it is stopped
 
@@ -104,6 +108,9 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--port", type=_port, default=7447,
                    help="hub port on 127.0.0.1 (0: any free)")
     p.add_argument("--timeout-s", type=POSITIVE_S, default=1800.0, help="wall-time limit")
+    p.add_argument("--max-restarts", type=_number(int, 0, True, "an integer >= 0"),
+                   default=MAX_RESTARTS,
+                   help="restarts of a crashed mapper, perception or planner (0: none)")
     p.add_argument("--quiet", action="store_true", help="do not stream the services' logs")
     p.add_argument("--lrf-hz", type=POSITIVE_HZ, default=None,
                    help="simulated LRF rate override")
@@ -112,6 +119,10 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--no-auth", action="store_true",
                    help="no credentials nor access control: the open stack of peers "
                         "(to measure or debug; anyone on the host can then drive the robot)")
+    p.add_argument("--view", action="store_true",
+                   help="also start the viewer: the live stack in the Foxglove app")
+    p.add_argument("--view-port", type=_port, default=8765,
+                   help="the viewer's Foxglove WebSocket port on 127.0.0.1")
     return p.parse_args(argv)
 
 
@@ -245,6 +256,7 @@ def run(args: argparse.Namespace) -> int:
         with Bus(trust.bus_config(schema.OPERATOR), "launcher") as bus:
             inbox = Inbox(bus, FOLLOWED)
             estop = bus.publisher(schema.ESTOP)  # declared now: matched when it is needed
+            start_viewer(args, trust, out, reaper, procs)
             for name in schema.SERVICES:
                 procs.append(ServiceProcess(name, service_argv(name, args, out_dir),
                                             env=trust.env(name), out=out, reaper=reaper))
@@ -255,9 +267,15 @@ def run(args: argparse.Namespace) -> int:
             if trust.creds is not None:
                 log.info("e-stop: eis estop on --auth %s", trust.creds.directory)
             latest: dict[str, object] = {}
-            summary = _follow(procs, inbox, stop, args.timeout_s, latest)
+            supervisor = Supervisor(
+                lambda name: ServiceProcess(name, service_argv(name, args, out_dir),
+                                            env={**trust.env(name), RECOVER_ENV: "1"},
+                                            out=out, reaper=reaper), args.max_restarts)
+            summary = _follow(procs, inbox, stop, args.timeout_s, latest, supervisor)
             if isinstance(summary, ServiceProcess):
-                return _failed(procs, summary, "it exited before the summary", estop)
+                why = supervisor.why(summary)
+                write_failure(out_dir, summary, why)
+                return _failed(procs, summary, why, estop)
             if summary is None:
                 log.error("no summary: %s", "interrupted" if stop.is_set() else "timed out")
                 halt_robot(procs, estop)
@@ -279,6 +297,22 @@ def run(args: argparse.Namespace) -> int:
         trust.close()
         if out is not sys.stdout:
             out.close()
+
+
+def start_viewer(args: argparse.Namespace, trust: Trust, out: TextIO, reaper: Reaper,
+                 procs: list[ServiceProcess]) -> None:
+    """With ``--view``: start the viewer (``services.viewer.node``, identity ``viewer``,
+    subscribe-only) before the services, so it sees the mission from its start."""
+    if not args.view:
+        return
+    argv = ["service", schema.VIEWER, "--port", str(args.view_port),
+            "--scenario", str(args.scenario), "--loss", args.loss]
+    argv += ["--t-limit", str(args.t_limit)] if args.t_limit is not None else []
+    procs.append(ServiceProcess(schema.VIEWER, argv, env=trust.env(schema.VIEWER), out=out,
+                                reaper=reaper))
+    log.info("live view: open https://app.foxglove.dev/?ds=foxglove-websocket&ds.url="
+             "ws://localhost:%d and import services/viewer/foxglove_layout.json",
+             args.view_port)
 
 
 def halt_robot(procs: list[ServiceProcess], estop: Publisher | None) -> bool:
@@ -307,8 +341,10 @@ def _follow(
     stop: object,
     timeout_s: float,
     latest: dict[str, object],
+    supervisor: Supervisor | None = None,
 ) -> object | ServiceProcess | None:
-    """Print progress until the summary arrives (returned), a service dies, or time is up.
+    """Print progress until the summary arrives (returned), a service dies for good (it
+    is returned; ``supervisor`` restarts the ones that may be), or time is up.
 
     ``latest`` keeps the newest message per topic (the map for the summary files).
     """
@@ -317,7 +353,9 @@ def _follow(
     while time.monotonic() < deadline and not stop.is_set():  # type: ignore[attr-defined]
         dead = first_dead(procs)
         if dead is not None:
-            return dead
+            if supervisor is None or not supervisor.restart(procs, dead):
+                return dead
+            continue
         received = inbox.get(timeout_s=0.2)
         if received is None:
             continue
@@ -334,6 +372,55 @@ def _follow(
         if line:
             print(f"[mission] {line}", flush=True)
     return None
+
+
+class Supervisor:
+    """Restarts a crashed mapper, perception or planner (bounded, with backoff).
+
+    The restarted process rebuilds its state from the mission's log before it rejoins
+    (``services.bus.node_runner.recover``); meanwhile the lockstep robot holds still
+    (robot_io's watchdog hold). robot_io is not restarted (a real robot's drivers are the
+    truth, and the simulator's state cannot be restored): its crash ends the mission with
+    the robot stopped, as does a service that crashed ``MAX_RESTARTS`` times.
+    """
+
+    def __init__(self, start: Callable[[str], ServiceProcess],
+                 max_restarts: int = MAX_RESTARTS) -> None:
+        self._start = start
+        self.max_restarts = max_restarts
+        self.restarts: dict[str, int] = {}
+
+    def restart(self, procs: list[ServiceProcess], dead: ServiceProcess) -> bool:
+        """Replace ``dead`` in ``procs`` by a recovering copy; False if it may not be."""
+        n = self.restarts.get(dead.name, 0)
+        if dead.name not in RESTARTABLE or n >= self.max_restarts:
+            return False
+        self.restarts[dead.name] = n + 1
+        delay_s = RESTART_BACKOFF_S * 2 ** n
+        log.warning("%s exited (code %s): restart %d of %d in %.1f s, recovering from the "
+                    "mission's log", dead.name, dead.returncode, n + 1, self.max_restarts,
+                    delay_s)
+        dead.stop()
+        time.sleep(delay_s)
+        procs[procs.index(dead)] = self._start(dead.name)
+        return True
+
+    def why(self, dead: ServiceProcess) -> str:
+        """The stop reason of a mission that ``dead`` ended."""
+        n = self.restarts.get(dead.name, 0)
+        if n and n >= self.max_restarts:
+            return f"{dead.name} kept crashing ({n} restarts)"
+        return f"{dead.name} exited before the summary"
+
+
+def write_failure(out_dir: Path, dead: ServiceProcess, why: str) -> Path:
+    """``failure.json`` of a mission a service ended: its stop reason (no summary.json is
+    written: nothing was summarised, and a pretend summary would be scored as one)."""
+    path = out_dir / "failure.json"
+    doc = {"stop_reason": why, "service": dead.name, "exit_code": dead.returncode,
+           "last_log_lines": list(dead.tail)}
+    path.write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
+    return path
 
 
 def _unusable(received: object) -> str | None:

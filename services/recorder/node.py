@@ -13,7 +13,9 @@ publisher's identity, the GID of rmw_zenoh's attachment (a channel per topic and
 The GID is what the publisher declares, not an authenticated identity: Zenoh's samples carry
 no authenticated sender (``Sample.source_info`` is empty unless the publisher sets it).
 
-Zenoh callbacks only put samples on a queue; one writer thread owns the file. The node declares
+Every stored message is also kept in memory and served to a restarted service
+(:mod:`services.bus.mission_log`). Zenoh callbacks only put samples on a queue; one writer
+thread owns the file. The node declares
 its liveliness token (``recorder``) once every subscriber is declared, so a launcher that waits
 for it loses no message. SIGINT/SIGTERM stop it: the queue is drained (for at most
 :data:`DRAIN_S`), the file finalised with its summary, and a one-line summary logged.
@@ -39,6 +41,7 @@ from services.bus.cli_args import add_bus_args, bus_config
 from services.bus.lifecycle import setup_logging, stop_on_signals
 from services.bus.limits import max_payload_bytes
 from services.bus.mcap_io import CHUNK_SPAN_NS, McapRecordingWriter
+from services.bus.mission_log import LogEntry, LogServer
 from services.bus.node_runner import Rejections
 from services.bus.schema import Topic
 from services.bus.zenoh_bus import Bus, Received
@@ -79,10 +82,17 @@ class Recorder:
         self._publishers: dict[str, set[str]] = {}
         self._queue: queue.SimpleQueue[Sample | None] = queue.SimpleQueue()
         self._backlog_bytes = 0
+        self._unstored = 0  # queued or being written
         self._lock = threading.Lock()
         self._deadline: float | None = None
         self.discarded_at_stop = 0
         self._thread = threading.Thread(target=self._run, name="mcap-writer")
+        self.log: LogServer | None = None  # serves what is stored to restarted services
+
+    def settled(self) -> bool:
+        """Nothing received is waiting to be stored."""
+        with self._lock:
+            return self._unstored == 0
 
     def start(self) -> None:
         """Start the writer thread."""
@@ -100,6 +110,7 @@ class Recorder:
                 self.dropped[received.topic.name] += 1  # dropped: callbacks never block
                 return
             self._backlog_bytes += size
+            self._unstored += 1
         meta = received.meta
         publisher = meta.gid.hex() if meta.gid else ""
         self._queue.put(Sample(received.topic, received.payload, meta.receive_ns,
@@ -135,10 +146,14 @@ class Recorder:
             if isinstance(sample, Sample):
                 with self._lock:
                     self._backlog_bytes -= len(sample.payload)
-                if self._deadline is not None and time.monotonic() > self._deadline:
-                    self._discard(sample)
-                    continue
-                self._write(sample)
+                try:
+                    if self._deadline is not None and time.monotonic() > self._deadline:
+                        self._discard(sample)
+                        continue
+                    self._write(sample)
+                finally:
+                    with self._lock:
+                        self._unstored -= 1
             pending = self.writer.pending_since_ns
             if pending is not None and time.time_ns() - pending >= CHUNK_SPAN_NS:
                 self.writer.flush()  # idle or slow topics: still lose at most ~1 s on a kill
@@ -188,6 +203,12 @@ class Recorder:
             if not self.dropped[sample.topic.name]:
                 log.error("dropped a message on %s: %s", sample.topic.name, exc)
             self._count_drop(sample.topic.name)
+            return
+        if self.log is not None:
+            self.log.append(LogEntry(sample.topic.name, sample.payload, sample.seq,
+                                     sample.source_ts_ns,
+                                     bytes.fromhex(sample.publisher) if sample.publisher
+                                     else None))
 
 
 def default_output(now: dt.datetime) -> Path:
@@ -282,6 +303,7 @@ def main(argv: list[str]) -> int:
         with bus:
             for topic in topics:
                 bus.subscribe(topic, recorder.on_message, raw=True)
+            recorder.log = LogServer(bus.session, bus.config.domain_id, recorder.settled)
             bus.declare_alive()  # only now: a launcher waiting for us loses nothing
             log.info("recording %d topics to %s", len(topics), output)
             while not stop.wait(0.2) and not recorder.failed.is_set():

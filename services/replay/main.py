@@ -101,11 +101,21 @@ def _play_once(
         if due > time.monotonic():
             stop.wait(due - time.monotonic())
         if args.clock and rec.topic is not schema.CLOCK:
-            clock = codec.make(schema.CLOCK.type, clock=stamps.from_ns(rec.publish_time_ns))
+            clock = codec.make(schema.CLOCK.type, clock=stamps.from_ns(_sim_stamp_ns(rec)))
             bus.publish(schema.CLOCK, clock)
         bus.publisher(rec.topic).publish_raw(rec.payload, rec.publish_time_ns)
         count += 1
     return count
+
+
+def _sim_stamp_ns(rec: object) -> int:
+    """The message's header stamp (sim time; a recording's publish time is the wall clock
+    at send, as in rosbag2); the publish time for messages without a header."""
+    try:
+        header = getattr(codec.decode(rec.payload, rec.topic.type), "header", None)  # type: ignore[attr-defined]
+    except codec.CodecError:
+        header = None
+    return stamps.to_ns(header.stamp) if header is not None else rec.publish_time_ns  # type: ignore[attr-defined]
 
 
 def main(argv: list[str]) -> int:

@@ -13,6 +13,7 @@ import pytest
 import zenoh
 
 from services.bus import access, schema
+from services.bus.ros_graph import PUBLISHER, SUBSCRIPTION, Distro, RosNode, ros_node_name
 from services.bus.zenoh_bus import ALIVE_PREFIX
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -27,7 +28,9 @@ def test_every_topic_has_one_owner_and_known_readers() -> None:
         assert topic.owner not in topic.readers, topic.name
     assert schema.ESTOP.owner == schema.OPERATOR
     assert schema.ROBOT_COMMAND.owner == "planner"
-    assert schema.ROBOT_COMMAND.readers == (schema.RECORDER, "robot_io")
+    assert schema.ROBOT_COMMAND.readers == (schema.RECORDER, schema.VIEWER, "robot_io")
+    # the live view reads every topic and publishes none
+    assert schema.read_by(schema.VIEWER) == schema.TOPICS and not schema.owned_by(schema.VIEWER)
 
 
 def _handler_classes() -> dict[str, type]:
@@ -81,16 +84,63 @@ def test_each_identity_may_put_its_topics_and_read_its_inputs_only(identity: str
     rules = _rules_of(acl, identity)
     assert all(r["permission"] == "allow" for r in rules)
     owned, read = schema.owned_by(identity), schema.read_by(identity)
-    assert _keys(rules, "put", "ingress") == {access.put_key(t, 3) for t in owned}
-    assert _keys(rules, "declare_subscriber", "ingress") == {f"3/{t.key_name}/**" for t in read}
-    assert _keys(rules, "put", "egress") == {f"3/{t.key_name}/**" for t in read}
-    assert _keys(rules, "liveliness_token", "ingress") == {f"{ALIVE_PREFIX}/3/{identity}"}
-    for r in rules:  # no wildcard beyond one topic, no other message kinds
+    # TRANSIENT_LOCAL: the owner's cache and heartbeats, the readers' history and recovery
+    cache = {access.cache_keys(t, 3) for t in owned if t.qos.transient_local}
+    history = {access.advanced_keys(t, 3) for t in read if t.qos.transient_local}
+    assert _keys(rules, "put", "ingress") == {access.put_key(t, 3) for t in owned} | cache
+    assert _keys(rules, "declare_subscriber", "ingress") == (
+        {f"3/{t.key_name}/**" for t in read} | history)
+    assert _keys(rules, "put", "egress") == {f"3/{t.key_name}/**" for t in read} | history
+    assert _keys(rules, "liveliness_token", "ingress") == (
+        {f"{ALIVE_PREFIX}/3/{identity}"} | set(access.graph_keys(identity, 3)) | cache
+        | {f"3/{t.key_name}/**/@adv/sub/**" for t in read if t.qos.transient_local})
+    graph = {"@ros2_lv/3/**"} if identity in access.GRAPH_VIEWERS else set()
+    for r in rules:  # no wildcard beyond one topic (or the ROS graph), no other message kinds
         assert not any(k in ("**", "3/**") for k in r["key_exprs"]), r
+        assert not set(r["key_exprs"]) & {"@ros2_lv/3/**"} - graph, r
         assert set(r["messages"]) <= {"put", "declare_subscriber", "liveliness_token",
-                                      "liveliness_query", "declare_liveliness_subscriber"}
+                                      "liveliness_query", "declare_liveliness_subscriber",
+                                      "query", "reply", "declare_queryable"}
     for t in owned:  # the owner may put its own type only
         assert access.put_key(t, 3).endswith(f"::dds_::{t.type.split('/')[-1]}_/*")
+
+
+def _graph_tokens(identity: str, distro: str, topics_of: str = "own") -> list[str]:
+    """The rmw_zenoh tokens a session of ``identity`` declares (node, its publishers and
+    subscriptions), or with ``topics_of="others"`` publisher and subscription tokens for
+    every topic it neither owns nor reads."""
+    node = RosNode(3, "a03755be2e38e04c72d1d1fd15a68cd3", ros_node_name(identity),
+                   Distro(distro))
+    if topics_of == "own":
+        return [node.node.key, *(node.endpoint(PUBLISHER, t).key
+                                 for t in schema.owned_by(identity)),
+                *(node.endpoint(SUBSCRIPTION, t).key for t in schema.read_by(identity))]
+    return [*(node.endpoint(PUBLISHER, t).key for t in schema.TOPICS if t.owner != identity),
+            *(node.endpoint(SUBSCRIPTION, t).key for t in schema.TOPICS
+              if identity not in t.readers)]
+
+
+def _allowed(rule_keys: set[str], key: str) -> bool:
+    return any(zenoh.KeyExpr(rule).includes(zenoh.KeyExpr(key)) for rule in rule_keys)
+
+
+@pytest.mark.parametrize("distro", ["jazzy", "humble"])
+@pytest.mark.parametrize("identity", schema.IDENTITIES)
+def test_each_identity_may_declare_its_own_ros_graph_tokens_and_nothing_else(
+        identity: str, distro: str) -> None:
+    """Its node, its publishers and subscriptions (any zid, ids, hash); not another
+    identity's node, not a publisher of a topic it does not own nor a subscription of one it
+    does not read."""
+    allowed = _keys(_rules_of(access.access_control(domain_id=3), identity),
+                    "liveliness_token", "ingress")
+    for who in schema.IDENTITIES:
+        for key in _graph_tokens(who, distro):
+            assert _allowed(allowed, key) == (who == identity), (identity, key)
+    for key in _graph_tokens(identity, distro, topics_of="others"):
+        assert not _allowed(allowed, key), key
+    looks = _keys(_rules_of(access.access_control(domain_id=3), identity), "liveliness_query",
+                  "ingress")
+    assert ("@ros2_lv/3/**" in looks) == (identity in (schema.OPERATOR, schema.VIEWER))
 
 
 def test_only_the_planner_commands_and_only_the_operator_estops() -> None:

@@ -32,6 +32,7 @@ def test_every_type_between_processes(zenoh_hub: str, caplog: pytest.LogCaptureF
         )
         bus.declare_alive()
         with caplog.at_level(logging.ERROR):
+            sent_after_ns = time.time_ns()
             proc = subprocess.run(
                 [sys.executable, "-m", "tests.bus.publish_samples", zenoh_hub, "listener"],
                 capture_output=True,
@@ -65,7 +66,10 @@ def test_every_type_between_processes(zenoh_hub: str, caplog: pytest.LogCaptureF
         assert att is not None and len(att) == ATTACHMENT_SIZE == 33
     seqs = [unpack_attachment(att)[0] for _, att in ours]
     assert seqs == [1, 2]
-    assert unpack_attachment(ours[0][1])[1] == 12_345_678_900  # source timestamp = stamp
+    # the source timestamp is the publisher's wall clock at publish, as rmw_zenoh's, not the
+    # message's (sim time) stamp
+    source_ts_ns = unpack_attachment(ours[0][1])[1]
+    assert source_ts_ns != 12_345_678_900 and sent_after_ns <= source_ts_ns <= time.time_ns()
 
 
 def test_key_format_is_rmw_zenoh() -> None:

@@ -8,6 +8,7 @@ message with a typestore built only from the schemas in the file; files cut at e
 from __future__ import annotations
 
 import logging
+import struct
 from pathlib import Path
 
 import numpy as np
@@ -196,12 +197,25 @@ def test_missing_file_raises_recording_error(tmp_path: Path) -> None:
         read_recording(tmp_path / "nope.mcap")  # raised at the call, before iterating
 
 
+def _middle_chunk_byte(data: bytes) -> int:
+    """An offset in the compressed data of the middle chunk (found record by record: the
+    file's tail, rosbag2's metadata record and the summary, is not chunk data)."""
+    chunks, pos = [], 8  # after the magic
+    while pos + 9 <= len(data):
+        opcode, length = struct.unpack_from("<BQ", data, pos)
+        if opcode == 0x06:  # Chunk
+            chunks.append((pos, length))
+        pos += 9 + length
+    start, length = chunks[len(chunks) // 2]
+    return start + 9 + length - length // 4
+
+
 @pytest.mark.parametrize("complete", [True, False], ids=["complete", "truncated"])
 def test_corrupt_chunk_raises_recording_error(tmp_path: Path, complete: bool) -> None:
     path = tmp_path / "rec.mcap"
     write_scans(path, 30, chunk_size_bytes=10 * 4400)
     data = bytearray(path.read_bytes())
-    data[len(data) // 3] ^= 0xFF  # inside the compressed data of a middle chunk
+    data[_middle_chunk_byte(data)] ^= 0xFF  # inside the compressed data of a middle chunk
     if not complete:
         data = data[: len(data) * 2 // 3]
     path.write_bytes(bytes(data))

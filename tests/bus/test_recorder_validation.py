@@ -23,7 +23,7 @@ from rosbags.highlevel import AnyReader
 
 from services.bus import codec, limits, schema
 from services.bus.mcap_io import McapRecordingWriter, read_metadata, read_recording
-from services.bus.zenoh_bus import Bus, BusConfig, Meta, Received, gid_for
+from services.bus.zenoh_bus import Bus, BusConfig, Meta, Received
 from services.recorder import info, node
 from services.recorder.loadgen import scan_message
 from services.replay import main as replay
@@ -102,7 +102,8 @@ def test_recorder_process_rejects_junk_from_the_bus(procs: Procs, tmp_path: Path
     rec.send_signal(signal.SIGTERM)
     assert rec.wait(timeout=20) == 0, procs.output(rec)
     assert len(list(read_recording(path))) == 2
-    assert [gid for _, gid in _channels(path)] == [gid_for("foreign", schema.SCAN.name).hex()]
+    # the publisher's GID: rmw_zenoh's, derived from its graph token
+    assert [gid for _, gid in _channels(path)] == [pub.gid.hex()]
     out = procs.output(rec)
     assert "rejected undecodable on /scan" in out and "rejected oversize on /scan" in out
 

@@ -166,7 +166,7 @@ def _service_pid(tree: dict[int, int], name: str) -> int | None:
 
 
 def test_a_service_failure_estops_the_robot_first(tmp_path: Path) -> None:
-    proc, log = _start_up(tmp_path)
+    proc, log = _start_up(tmp_path, "--max-restarts", "0")  # no restart: the mission ends
     try:
         deadline = time.monotonic() + 120
         while "[mission] robot:" not in log.read_text(errors="replace"):

@@ -3,6 +3,7 @@ log lines (exit 1); the launcher and compose start the same services."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import time
@@ -27,6 +28,9 @@ def test_a_dying_service_stops_the_stack(tmp_path: Path) -> None:
     named = [s for s in SERVICES if f"service '{s}' failed" in out.stderr]
     assert len(named) == 1, out.stderr
     assert not (tmp_path / "run" / "summary.json").exists()  # no pretend summary
+    failure = json.loads((tmp_path / "run" / "failure.json").read_text())
+    assert failure["service"] in SERVICES and failure["exit_code"] == 1
+    assert failure["stop_reason"].startswith(failure["service"])
     assert time.monotonic() - t0 < 60
 
 

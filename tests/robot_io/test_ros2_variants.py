@@ -23,7 +23,8 @@ from pathlib import Path
 import pytest
 
 from services.bus import schema
-from services.bus.zenoh_bus import gid_for
+from services.bus.zenoh_bus import Bus
+from tests.bus.rmw_zenoh_format import gid, parse_token
 from tests.ros2_emulator.client import DONE, FAILED
 from tests.ros2_emulator.rig import TEST_ENV, Rig
 
@@ -55,6 +56,20 @@ SLOW_VARIANTS = {
 }
 
 
+def _scan_publisher_gid(bus: Bus) -> bytes:
+    """The GID of robot_io's /scan publisher on our domain, from its rmw_zenoh token."""
+    keys: set[str] = set()
+    deadline = time.monotonic() + 10.0
+    while not keys and time.monotonic() < deadline:
+        replies = bus.session.liveliness().get(f"@ros2_lv/{bus.config.domain_id}/**",
+                                               timeout=2.0)
+        tokens = [parse_token(str(r.ok.key_expr)) for r in replies if r.ok is not None]
+        keys = {t.key for t in tokens
+                if (t.entity, t.node, t.topic) == ("MP", "robot_io", schema.SCAN.name)}
+    (key,) = keys
+    return gid(key)
+
+
 def drive(tmp_path: Path, emulator_args: tuple[str, ...], env: dict[str, str], key: str,
           robot_io_args: tuple[str, ...] = ()) -> Rig:
     rig = Rig(tmp_path, emulator_args, env, robot_io_args=robot_io_args)
@@ -73,7 +88,9 @@ def drive(tmp_path: Path, emulator_args: tuple[str, ...], env: dict[str, str], k
         keys = [ln for ln in rig.output("robot_io").splitlines() if "commands go to" in ln]
         assert keys and key in keys[-1], keys
         # what we republish is ours only: the robot's samples never reach our contract topics
-        ours = gid_for("robot_io", schema.SCAN.name)
+        # (every /scan there carries the GID of robot_io's own publisher, rmw_zenoh's from
+        # its graph token)
+        ours = _scan_publisher_gid(w.bus)
         assert w.messages(schema.SCAN) and all(r.meta.gid == ours for r in w.messages(schema.SCAN))
     except BaseException:
         rig.close()

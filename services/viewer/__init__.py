@@ -1,0 +1,1 @@
+"""The live view: the running stack in the Foxglove app (``eis up --view``)."""
