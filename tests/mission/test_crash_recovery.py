@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -64,12 +65,16 @@ def test_a_killed_service_comes_back_and_the_mission_ends_the_same(
            "--t-limit", str(T_LIMIT_S), "--clock", "lockstep", "--out", str(tmp_path)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             cwd=ROOT)
-    killed, lines = False, []
+    killed, lines, killed_at = False, [], 0.0
     assert proc.stdout is not None
     for line in proc.stdout:
         lines.append(line)
         if not killed and POINTS[point] in line:
-            killed = _kill_service(proc.pid, service)
+            killed, killed_at = _kill_service(proc.pid, service), time.monotonic()
+        elif killed_at and f"{service} recovered from" in line:
+            print(f"{service} killed at {point}: serving again after "
+                  f"{time.monotonic() - killed_at:.1f} s wall")  # shown with pytest -s
+            killed_at = 0.0
     assert proc.wait(timeout=600) == 0, "".join(lines[-60:])
     assert killed, f"{service} was not found to kill"
     text = "".join(lines)
