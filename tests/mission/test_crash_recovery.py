@@ -14,39 +14,18 @@ from pathlib import Path
 
 import pytest
 
+from tests.launch.test_launcher_safety import _descendants, _service_pid
 from tests.mission.conftest import T_LIMIT_S
 
 ROOT = Path(__file__).resolve().parents[2]
 POINTS = {"early": "plan #1", "middle": "plan #2", "late": "plan #4"}  # eis up's progress
 
 
-def _descendants(root: int) -> list[int]:
-    kids: dict[int, list[int]] = {}
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
-            except (OSError, IndexError, ValueError):
-                continue
-            kids.setdefault(ppid, []).append(int(d.name))
-    out, todo = [], [root]
-    while todo:
-        pid = todo.pop()
-        out.append(pid)
-        todo += kids.get(pid, [])
-    return out
-
-
 def _kill_service(root: int, name: str) -> bool:
-    for pid in _descendants(root):
-        try:
-            argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
-        except OSError:
-            continue
-        if b"service" in argv and name.encode() in argv:
-            os.kill(pid, signal.SIGKILL)
-            return True
-    return False
+    pid = _service_pid(_descendants(root), name)
+    if pid is not None:
+        os.kill(pid, signal.SIGKILL)
+    return pid is not None
 
 
 def _decisions(summary: dict) -> tuple:
