@@ -202,11 +202,10 @@ def recover(handler: Handler, bus: Bus, out: _Outbox) -> set[tuple] | None:
     if entries is None:
         log.error("%s: no recorder answered the log query: cannot recover", handler.name)
         return None
-    own = {t.name for t in handler.outputs}
+    own = {t.name: t for t in handler.outputs}
     inputs = {t.name: t for t in handler.inputs}
     for e in entries:
-        if e.topic in own and not (e.topic == schema.ROBOT_COMMAND.name
-                                   and _logged_heartbeat(e.payload)):
+        if e.topic in own and is_behaviour(own[e.topic], e.payload):
             out.skip[e.topic] += 1
     already = sum(out.skip.values())
     out.publish(_safely(handler.name, lambda _: handler.start(), None))
@@ -229,11 +228,15 @@ def recover(handler: Handler, bus: Bus, out: _Outbox) -> set[tuple] | None:
     return seen
 
 
-def _logged_heartbeat(payload: bytes) -> bool:
-    try:
-        return codec.decode(payload, schema.ROBOT_COMMAND.type).action == "heartbeat"
-    except codec.CodecError:
-        return False
+def is_behaviour(topic: Topic, payload: bytes) -> bool:
+    """False for liveness traffic (heartbeat commands) that replays and restarted services
+    need not reproduce."""
+    if topic.type == schema.ROBOT_COMMAND.type:
+        try:
+            return codec.decode(payload, topic.type).action != "heartbeat"
+        except codec.CodecError:
+            return True  # not a heartbeat: compared (and reported) like any output
+    return True
 
 
 def _safely(name: str, fn: Any, arg: Any) -> Sequence[Output]:

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from services.bus import codec
-from services.bus.node_runner import Handler, Output
+from services.bus.node_runner import Handler, Output, is_behaviour
 from services.bus.schema import Topic
 from services.bus.zenoh_bus import Meta, Received
 
@@ -46,16 +46,6 @@ class CheckResult:
     @property
     def ok(self) -> bool:
         return not self.differences
-
-
-def is_behaviour(topic: Topic, payload: bytes) -> bool:
-    """False for liveness traffic (heartbeat commands) that replays need not reproduce."""
-    if topic.type == "eis_msgs/msg/RobotCommand":
-        try:
-            return codec.decode(payload, topic.type).action != "heartbeat"
-        except codec.CodecError:
-            return True  # not a heartbeat: compared (and reported) like any output
-    return True
 
 
 def run_handler_offline(
