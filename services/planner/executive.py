@@ -77,7 +77,8 @@ from services.planner.world_model import WorldModel, bearing
 log = logging.getLogger("planner")
 
 DONE, FAILED = 2, 3
-MAX_FAILURES = 2
+MAX_FAILURES = 3  # a refused move is retried on paths widened by the clearance margin
+MAX_WIDENINGS = 2  # ... by at most this many margins
 MAX_VERIFY_ATTEMPTS = 4
 LOOK_AROUND_PAN_RAD = (-0.6, 0.0, 0.6)  # the paper's room (Fig. 10); node.start_headings
 OBSERVE_PAN_RAD = (-0.7, 0.0, 0.7)
@@ -160,6 +161,8 @@ class Executive:
     failures: Counter = field(default_factory=Counter)
     excluded: set[str] = field(default_factory=set)
     verify_attempts: Counter = field(default_factory=Counter)
+    failed_views: dict[str, list[tuple[float, float]]] = field(default_factory=dict)
+    refused_moves: Counter = field(default_factory=Counter)  # per target group
     time_ratio: float = 1.0
     region_obs: RegionObservation | None = None
     refused_entries: list[tuple[float, float]] = field(default_factory=list)
@@ -273,8 +276,12 @@ class Executive:
         self.path_m.append(list(self.robot_xy))
         if msg.state == DONE and math.isfinite(step.estimate_s) and step.estimate_s > 1.0:
             ratio = (float(msg.duration_s) - step.charge_s) / step.estimate_s
-            if self.mission.hard_deadline:
+            if self.mission.loss.kind in ("soft", "hard"):
                 self.time_ratio = min(MAX_TIME_RATIO, max(self.time_ratio, ratio))
+        if step.action == "verify" and msg.state == DONE:
+            for cid in str(step.fields.get("target_id", "")).split("+"):
+                if cid:  # verified ones drop out of planning: their views do not matter
+                    self.failed_views.setdefault(cid, []).append(self.robot_xy)
         ro = self.region_obs
         if ro is not None and step.action == "observe" and step.group_id == ro.group_id \
                 and msg.state == DONE:
@@ -293,6 +300,8 @@ class Executive:
     def _failed(self, step: Step, reason: str) -> None:
         log.warning("%s for %s failed: %s", step.action, step.group_id or "-", reason)
         self.queue.clear()
+        if step.action == "move":
+            self.refused_moves[step.group_id] += 1
         if step.action == "move" and step.group_id.startswith("region:") and step.target_xy:
             self.refused_entries.append(step.target_xy)
         if step.group_id and step.group_id not in ("initial", "home"):
@@ -417,7 +426,9 @@ class Executive:
 
     # -- observing a region until it is mapped ------------------------------------------
     def _scale(self) -> float:
-        return self.time_ratio if self.mission.hard_deadline else 1.0
+        """The learned margin on every estimate under a deadline (soft or hard): the same
+        estimates that keep the hard deadline feed the soft loss."""
+        return self.time_ratio if self.mission.loss.kind in ("soft", "hard") else 1.0
 
     def _travel_s(self, target: tuple[float, float]) -> float:
         """The planner's travel time from the robot to ``target`` (unscaled; inf if none)."""
@@ -496,7 +507,8 @@ class Executive:
         state = self.world.state(start, m.goal_xy, elapsed, self.excluded)
         plan = plan_observations(state, params, m.loss,
                                  self.world.travel_time_fn(m.params.v_robot_m_s, self._scale()),
-                                 self.world.p_recog_fn(), self.tables, rng=self._rng,
+                                 self.world.p_recog_fn(self.failed_views), self.tables,
+                                 rng=self._rng,
                                  line_of_sight_fn=self.world.line_of_sight_fn())
         for dropped in plan.dropped:
             log.info("group dropped by the planner: %s", dropped)
@@ -575,7 +587,9 @@ class Executive:
                    ) -> Step | None:
         if math.dist(self.robot_xy, target) < 0.05:
             return Step("move", {"path_x_m": [], "path_y_m": []}, 0.0, group_id, target)
-        path = self._path(self.robot_xy, target)
+        widen = min(self.refused_moves[group_id], MAX_WIDENINGS)
+        path = self.world.walk_path(self.robot_xy, target,
+                                    widen * self.world.clearance_margin_m)
         if path is None:
             return None
         return Step("move", {"path_x_m": path[:, 0].tolist(), "path_y_m": path[:, 1].tolist()},

@@ -129,7 +129,8 @@ def build_handler(argv: list[str]) -> Executive:
     params = PlannerParams(v_robot_m_s=sc.robot.v_robot_m_s, t_verify_s=pp.t_verify_s,
                            t_map_s=pp.t_map_s, k_area=pp.k_area,
                            discount_found_objects=bool(pp.extra.get("discount_found_objects",
-                                                                    True)))
+                                                                    True)),
+                           early_value_order=bool(pp.extra.get("early_value_order", True)))
     charge = args.planning_charge_s
     if charge is None:
         charge = LOCKSTEP_PLANNING_CHARGE_S if args.clock == "lockstep" else 0.0
@@ -148,7 +149,8 @@ def build_handler(argv: list[str]) -> Executive:
                        AppearanceModel.load(),
                        unknown_clearance_m=sc.robot.refuse_radius_m + UNKNOWN_CELL_M,
                        look_rings_m=look_rings(sc),
-                       room_outline_m=tuple((float(x), float(y)) for x, y in sc.room.outline_m))
+                       room_outline_m=tuple((float(x), float(y)) for x, y in sc.room.outline_m),
+                       clearance_margin_m=sc.robot.clearance_margin_m)
     if args.planner == "greedy":
         # explore_lite-style: a frontier at least one robot diameter long; an observed or
         # refused goal blacklists the frontier cells within that distance

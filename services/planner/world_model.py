@@ -16,13 +16,14 @@ from typing import Any
 import numpy as np
 
 from services.bus import stamps
-from services.mapper.core.grid_map import from_ros_occupancy
+from services.mapper.core.grid_map import OCCUPIED_MIN, OccupancyMap, from_ros_occupancy
 from services.mapper.core.room import polygon_mask
 from services.mapper.core.travel_time import TravelTimeField
 from services.mapper.core.visibility import blocking_mask, line_of_sight
 from services.perception.core.appearance import AppearanceModel
 from services.perception.core.recognition import p_recog_by_bin
 from services.planner.core import Candidate, ClassPrior, PlannerState, Region
+from services.planner.core.recognition import same_view_mask
 from services.planner.core.unlooked import UnlookedRegion, looked_mask, unlooked_regions
 
 log = logging.getLogger(__name__)
@@ -46,15 +47,20 @@ class WorldModel:
     # unlooked regions (services.planner.core.unlooked): off = the paper's LRF regions only
     look_rings_m: tuple[float, ...] = ()  # ring radii of their entry points; () = off
     room_outline_m: tuple[tuple[float, float], ...] = ()  # the room prior; () = unknown
+    clearance_margin_m: float = 0.1  # the robot's declared margin (RobotSpec): the step by
+    # which a path is widened after the robot refused one (walk_path's extra clearance)
     _unlooked: tuple[list[UnlookedRegion], float] | None = field(default=None, repr=False)
     _field: TravelTimeField | None = field(default=None, repr=False)
     _safe_field: TravelTimeField | None = field(default=None, repr=False)
     _blocking: np.ndarray | None = field(default=None, repr=False)
+    _wide: dict[float, tuple[TravelTimeField, TravelTimeField]] = field(
+        default_factory=dict, repr=False)
 
     def update(self, topic_name: str, msg: Any) -> None:
         """Keep the newest message of each input topic."""
         if topic_name == "/map":
             self.grid, self._field, self._safe_field, self._blocking = msg, None, None, None
+            self._wide = {}
             self._unlooked = None
         elif topic_name == "/mapper/regions":
             self.regions = msg
@@ -74,14 +80,29 @@ class WorldModel:
     def field(self) -> TravelTimeField:
         """The travel-time graph on the newest map (built once per map)."""
         if self._field is None:
-            info = self.grid.info
-            occ = from_ros_occupancy(
-                np.asarray(self.grid.data), int(info.width), int(info.height),
-                float(info.resolution), float(info.origin.position.x),
-                float(info.origin.position.y),
-            )
-            self._field = TravelTimeField(occ, self.robot_radius_m)
+            self._field = TravelTimeField(self._occupancy(), self.robot_radius_m)
         return self._field
+
+    def _occupancy(self) -> OccupancyMap:
+        """The newest map, with every cell outside the room prior's outline occupied.
+
+        The robot's mission area is the room (a simulated robot refuses any pose outside
+        it): the LRF sees free floor through the doorway, and a path that cuts through the
+        door gap would be refused, so outside the outline counts as a wall for paths, sight
+        lines and inflation. Unknown room (no outline): the map as it is."""
+        info = self.grid.info
+        occ = from_ros_occupancy(
+            np.asarray(self.grid.data), int(info.width), int(info.height),
+            float(info.resolution), float(info.origin.position.x),
+            float(info.origin.position.y),
+        )
+        if len(self.room_outline_m) < 3:
+            return occ
+        outside = ~polygon_mask(occ.geometry, self.room_outline_m)
+        if not np.any(outside & (occ.data < OCCUPIED_MIN)):
+            return occ
+        data = np.where(outside, np.int8(100), occ.data).astype(np.int8)
+        return OccupancyMap(occ.geometry, data)
 
     def safe_field(self) -> TravelTimeField:
         """Like :meth:`field`, also keeping ``unknown_clearance_m`` from unknown cells (a
@@ -140,18 +161,40 @@ class WorldModel:
             return None
         return (float(near[0][0]), float(near[0][1]))
 
-    def walk_path(self, a_xy: tuple[float, float], b_xy: tuple[float, float]
-                  ) -> np.ndarray | None:
+    def _fields(self, extra_clearance_m: float) -> list[TravelTimeField]:
+        """The fields a path is searched on, safest first: clear of unknown space, then
+        not; with ``extra_clearance_m`` > 0 both keep that much farther from obstacles."""
+        if extra_clearance_m <= 0.0:
+            return [self.safe_field(), self.field()] if self.unknown_clearance_m > 0 \
+                else [self.field()]
+        key = round(float(extra_clearance_m), 3)
+        if key not in self._wide:
+            occ, radius_m = self.field().map, self.robot_radius_m + key
+            clear_m = self.unknown_clearance_m + key
+            self._wide[key] = (
+                TravelTimeField(occ, radius_m, unknown_clearance_m=clear_m,
+                                snap_tolerance_m=clear_m + 2 * occ.resolution_m),
+                TravelTimeField(occ, radius_m, snap_tolerance_m=key + 2 * occ.resolution_m))
+        return list(self._wide[key])
+
+    def walk_path(self, a_xy: tuple[float, float], b_xy: tuple[float, float],
+                  extra_clearance_m: float = 0.0) -> np.ndarray | None:
         """The waypoints the robot is sent along from a to b (not including a; None if
         unreachable): the shortest path keeping clear of unknown space if there is one,
         else the shortest path; collinear grid points dropped, then pulled straight. From
-        a point inside the inflated map the robot first steps to :meth:`escape_xy`."""
+        a point inside the inflated map the robot first steps to :meth:`escape_xy`.
+
+        ``extra_clearance_m``: keep that much more than the robot radius from everything the
+        map shows (after the robot refused a path: it knows an obstacle the map does not
+        show whole, e.g. a table top above its legs); falls back to the normal clearance
+        when no such path exists."""
         escape = self.escape_xy(a_xy)
         if escape is not None:
-            rest = self.walk_path(escape, b_xy)
+            rest = self.walk_path(escape, b_xy, extra_clearance_m)
             return None if rest is None else np.vstack([np.asarray([escape]), rest])
-        fields = [self.safe_field(), self.field()] if self.unknown_clearance_m > 0 \
-            else [self.field()]
+        fields = self._fields(extra_clearance_m)
+        if extra_clearance_m > 0.0:
+            fields += self._fields(0.0)
         for fld in fields:
             path = fld.shortest_path(np.asarray(a_xy), np.asarray(b_xy))
             if path is None or len(path) == 0:
@@ -199,18 +242,41 @@ class WorldModel:
                 if c.state == CANDIDATE_STATE and c.id not in excluded
                 and c.class_name in self.classes]
 
-    def p_recog_fn(self) -> Callable[[np.ndarray, np.ndarray, str], np.ndarray]:
-        """P_recog per orientation bin from perception's appearance model."""
+    def p_recog_fn(self, failed_views: dict[str, list[tuple[float, float]]] | None = None
+                   ) -> Callable[[np.ndarray, np.ndarray, str], np.ndarray]:
+        """P_recog per orientation bin from perception's appearance model.
+
+        ``failed_views``: candidate id -> robot positions it was verified from without
+        success; a viewpoint that would take the same image again
+        (services.planner.core.recognition.same_view_mask) gets P = 0 for that candidate."""
+        cands = self.candidates.candidates if self.candidates else []
         heights = {(round(c.position.x, 3), round(c.position.y, 3)): float(c.position.z)
-                   for c in (self.candidates.candidates if self.candidates else [])}
+                   for c in cands}
+        views = {(round(c.position.x, 3), round(c.position.y, 3)): failed_views[c.id]
+                 for c in cands if failed_views and failed_views.get(c.id)}
 
         def fn(viewpoints: np.ndarray, object_xy: np.ndarray, object_class: str) -> np.ndarray:
             key = (round(float(object_xy[0]), 3), round(float(object_xy[1]), 3))
             z = heights.get(key, 0.9)
-            return p_recog_by_bin(np.asarray(viewpoints, float), np.asarray(object_xy, float),
-                                  object_class, self.camera_height_m, z, self.model)
+            vp, xy = np.asarray(viewpoints, float), np.asarray(object_xy, float)
+            p = p_recog_by_bin(vp, xy, object_class, self.camera_height_m, z, self.model)
+            if key in views:
+                p = np.where(self._same_view(vp, xy, views[key])[:, None], 0.0, p)
+            return p
 
         return fn
+
+    def _same_view(self, vp: np.ndarray, xy: np.ndarray,
+                   views: list[tuple[float, float]]) -> np.ndarray:
+        """Viewpoints that repeat a failed view, where they are or where the robot would
+        stand for them (a viewpoint off the traversable cells is snapped to the nearest one,
+        on the fields paths are planned on)."""
+        same = same_view_mask(vp, xy, views)
+        for fld in (self.field(), self.safe_field()) if self.grid is not None else ():
+            nodes = fld.nodes_of(vp)
+            at = np.where((nodes >= 0)[:, None], fld.node_positions_m(nodes), vp)
+            same |= same_view_mask(at, xy, views)
+        return same
 
     def _smallest_side_m(self) -> float:
         """The smallest horizontal side of any class's box: what an unlooked place must hold."""

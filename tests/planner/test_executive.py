@@ -15,6 +15,7 @@ import pytest
 
 from services.bus import codec, schema, stamps
 from services.bus.zenoh_bus import Meta, Received
+from services.planner.executive import MAX_FAILURES
 from services.planner.node import build_handler
 from sim.scenario import load_scenario
 from sim.world import World
@@ -118,7 +119,7 @@ def test_failed_action_retried_then_group_dropped(grid_msg) -> None:
     first = commands(outs)[0]
     group = ex.in_flight.group_id
     t = 6 * S
-    for attempt in range(2):
+    for attempt in range(MAX_FAILURES):
         outs = list(ex.handle(status(ex.in_flight_id, 3, t, START, reason="blocked")))
         outs += consistent(ex, grid_msg, t)
         t += S

@@ -55,7 +55,7 @@ from .recognition import (
     normalise_belief,
     uniform_belief,
 )
-from .search import SearchResult, solve_order
+from .search import SearchResult, early_value_order, solve_order
 from .types import Candidate, PlannerParams, PlannerState, Region, finite_xy
 from .values import (
     mean_distance_in_region_m,
@@ -217,7 +217,7 @@ def plan_observations(
     into their members and planned again; the better plan is kept."""
     prep = prepare(state, params, loss, travel_time_fn, p_recog_by_bin, tables,
                    line_of_sight_fn)
-    plan = plan_prepared(prep, method, rng, max_iters)
+    plan = plan_prepared(prep, method, rng, max_iters, params.early_value_order)
     chosen = {s.group_id for s in plan.steps}
     left_out = {g.id for g in prep.groups
                 if g.kind == "objects" and len(g.members) > 1 and g.id not in chosen}
@@ -225,7 +225,7 @@ def plan_observations(
         return plan
     split = prepare(state, params, loss, travel_time_fn, p_recog_by_bin, tables,
                     line_of_sight_fn, split=left_out)
-    alt = plan_prepared(split, method, rng, max_iters)
+    alt = plan_prepared(split, method, rng, max_iters, params.early_value_order)
     if is_better(alt.utility, alt.total_time_s, [s.group_id for s in alt.steps],
                  plan.utility, plan.total_time_s, [s.group_id for s in plan.steps]):
         return alt
@@ -233,13 +233,16 @@ def plan_observations(
 
 
 def plan_prepared(prep: Prepared, method: str = "auto", rng: np.random.Generator | None = None,
-                  max_iters: int = 200) -> Plan:
-    """Order search and the Plan for a prepared state."""
+                  max_iters: int = 200, early_value: bool = False) -> Plan:
+    """Order search and the Plan for a prepared state (``early_value``: under a deadline,
+    the chosen set in the order that collects value earliest, ``search.early_value_order``)."""
     if prep.ctx is None:
         return Plan([], math.inf, 0.0, math.inf, math.inf, -math.inf,
                     prep.problem.loss.to_dict(), elapsed_s=0.0, method="none", exact=False,
                     dropped=prep.dropped, errors=prep.errors)
     res = solve_order(prep.problem, method, rng, max_iters)
+    if early_value:
+        res = early_value_order(prep.problem, res)
     plan = build_plan(prep.problem, res, prep.groups, prep.problem.loss)
     plan.dropped, plan.errors = prep.dropped, prep.errors
     plan.next_action = _next_action(prep, res)

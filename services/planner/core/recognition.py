@@ -24,6 +24,39 @@ _ANGLE_DEG = np.array([0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 90.0])
 _ANGLE_GAIN = np.array([1.0, 0.95, 0.88, 0.71, 0.46, 0.16, 0.05, 0.0, 0.0])
 
 
+SAME_VIEW_ANGLE_DEG = 10.0
+SAME_VIEW_RANGE_FRACTION = 0.15
+
+
+def same_view_mask(viewpoints_xy: np.ndarray, object_xy: np.ndarray,
+                   views_xy: list[tuple[float, float]] | np.ndarray,
+                   angle_deg: float = SAME_VIEW_ANGLE_DEG,
+                   range_fraction: float = SAME_VIEW_RANGE_FRACTION) -> np.ndarray:
+    """(K,) bool: viewpoints from which the camera would take the same image of the object
+    as from one of ``views_xy`` (seen from the object: bearing within ``angle_deg`` and
+    distance within ``range_fraction`` of that view's).
+
+    A verification that failed from a view fails again from it (the scene has not changed;
+    in the simulator the image is identical), so such viewpoints are worth nothing for that
+    candidate. The bounds come from the measured SIFT falloff (FACTS.md): inliers ~ d^-1.8
+    and g(angle) 1.0/0.95/0.88 at 0/10/20 deg, so within 15 % of the distance and 10 deg
+    the expected inlier count changes by at most ~30 %: still the same image for the
+    threshold test. A view farther off is a different image and keeps its P_recog."""
+    vp = np.asarray(viewpoints_xy, dtype=float).reshape(-1, 2)
+    views = np.asarray(views_xy, dtype=float).reshape(-1, 2)
+    if views.size == 0 or vp.size == 0:
+        return np.zeros(len(vp), dtype=bool)
+    o = np.asarray(object_xy, dtype=float).reshape(1, 2)
+    rel_v, rel_f = vp - o, views - o
+    d_v = np.hypot(rel_v[:, 0], rel_v[:, 1])[:, None]
+    d_f = np.hypot(rel_f[:, 0], rel_f[:, 1])[None, :]
+    b_v = np.arctan2(rel_v[:, 1], rel_v[:, 0])[:, None]
+    b_f = np.arctan2(rel_f[:, 1], rel_f[:, 0])[None, :]
+    dang = np.abs(np.angle(np.exp(1j * (b_v - b_f))))
+    same = (dang <= np.radians(angle_deg)) & (np.abs(d_v - d_f) <= range_fraction * d_f)
+    return np.any(same, axis=1)
+
+
 def uniform_belief() -> np.ndarray:
     """The 8-bin orientation belief of a candidate nothing is known about."""
     return np.full(N_BINS, 1.0 / N_BINS)

@@ -25,9 +25,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .order import OrderProblem, is_better
+from .order import OrderProblem, is_better, u_close
 
 MAX_DP_GROUPS = 18
+EARLY_VALUE_MAX_GROUPS = 8  # orders enumerated by early_value_order (8! = 40320)
+KEEP_SLACK_FRACTION = 0.5
 
 
 @dataclass
@@ -331,3 +333,48 @@ def solve_order(problem: OrderProblem, method: str = "auto",
     if method in ("anytime", "auto"):
         return anytime(problem, rng if rng is not None else np.random.default_rng(0), max_iters)
     raise ValueError(f"unknown search method {method!r}")
+
+
+def early_value_order(problem: OrderProblem, res: SearchResult,
+                      keep_slack_fraction: float = KEEP_SLACK_FRACTION) -> SearchResult:
+    """Under a deadline, the order of the chosen groups that collects their value earliest.
+
+    For a fixed set of groups U is the same for every order whose end stays before t_limit
+    (the loss is 0 there, soft or hard), so the minimum-time order is only one of many
+    equally good ones, and it often leaves a sure candidate for last behind regions whose
+    value is only expected. The plan is re-planned after every group and its estimates are
+    uncertain: value collected late is value at risk. So among the orders of the chosen set
+    that end before t_limit while keeping at least ``keep_slack_fraction`` of the
+    minimum-time order's slack (the margin that protects the deadline), this one minimises
+    the value-weighted completion time sum_g V_g t_end(g) (ties: shorter, then
+    lexicographically smaller). No deadline, no slack, one group, or more than
+    ``EARLY_VALUE_MAX_GROUPS``: ``res`` unchanged."""
+    seq = list(res.sequence)
+    loss = problem.loss
+    if loss.kind not in ("soft", "hard") or not (2 <= len(seq) <= EARLY_VALUE_MAX_GROUPS) \
+            or not math.isfinite(res.utility):
+        return res
+    slack_s = loss.t_limit_s - problem.elapsed_s - res.time_s
+    if not slack_s > 0.0:
+        return res
+    cap_s = res.time_s + (1.0 - keep_slack_fraction) * slack_s
+    perms = np.array(list(itertools.permutations(seq)), dtype=np.int64)
+    t = problem.t_from_start_s[perms[:, 0]] + problem.t_obs_s[perms[:, 0]]
+    weighted = problem.values[perms[:, 0]] * t
+    for j in range(1, len(seq)):
+        t = t + problem.t_between_s[perms[:, j - 1], perms[:, j]] + problem.t_obs_s[perms[:, j]]
+        weighted = weighted + problem.values[perms[:, j]] * t
+    total = t + problem.t_to_goal_s[perms[:, -1]]
+    ok = np.isfinite(total) & (total <= cap_s)
+    if not np.any(ok):
+        return res
+    idx = np.flatnonzero(ok)
+    order = np.lexsort((total[idx], weighted[idx]))
+    best = [int(g) for g in perms[idx[order[0]]]]
+    if best == seq:
+        return res
+    out = _result(problem, best, res.method, res.exact, res.upper_bound, **res.meta)
+    if not u_close(out.utility, res.utility):  # the loss is 0 for both: cannot happen
+        return res
+    out.meta["reordered_from"] = seq
+    return out

@@ -54,6 +54,9 @@ class PlannerParams:
     discount_found_objects: eq. (9)'s object term and eq. (3) expect in the unknown regions
     only the objects not found yet (``PlannerState.found_by_class``); False = the paper's
     n̄_j per room whatever has been found (kept for the paper's own room, Table III).
+    early_value_order: under a deadline, the chosen groups in the order that collects value
+    earliest while keeping half the slack (``search.early_value_order``); False = the
+    minimum-time order.
     """
 
     v_robot_m_s: float = 0.25
@@ -69,6 +72,7 @@ class PlannerParams:
     leg_turn_s: float = 0.0
     consistent_entries: bool = True
     discount_found_objects: bool = True
+    early_value_order: bool = True
 
 
 @dataclass(frozen=True)
