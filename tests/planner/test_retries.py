@@ -8,7 +8,7 @@
 - A refused move is retried on a path that keeps the robot's clearance margin farther from
   everything the map shows.
 - Under a deadline the chosen groups are collected in the order that secures value earliest
-  (same set, same U, half the slack kept); no deadline: the minimum-time order.
+  (same set, same U: it still ends before t_limit); no deadline: the minimum-time order.
 - The learned time margin also feeds the soft loss.
 """
 
@@ -158,7 +158,7 @@ def test_a_widened_path_keeps_the_clearance_margin_farther() -> None:
 def _brute_early(problem: OrderProblem, res) -> list[int]:
     """early_value_order by its definition, over every order of the chosen set."""
     slack = problem.loss.t_limit_s - problem.elapsed_s - res.time_s
-    cap = res.time_s + 0.5 * slack
+    cap = res.time_s + slack
     best = None
     for perm in itertools.permutations(res.sequence):
         t, weighted = problem.t_from_start_s[perm[0]] + problem.t_obs_s[perm[0]], 0.0
@@ -167,7 +167,7 @@ def _brute_early(problem: OrderProblem, res) -> list[int]:
             t += problem.t_between_s[a, b] + problem.t_obs_s[b]
             weighted += problem.values[b] * t
         total = t + problem.t_to_goal_s[perm[-1]]
-        if total <= cap and (best is None or (weighted, total) < best[:2]):
+        if total < cap and (best is None or (weighted, total) < best[:2]):
             best = (weighted, total, list(perm))
     return best[2]
 
@@ -183,7 +183,7 @@ def test_early_value_order_against_brute_force(seed: int) -> None:
     assert out.utility == pytest.approx(res.utility)
     if len(res.sequence) >= 2:
         assert out.sequence == _brute_early(problem, res)
-        assert out.time_s <= res.time_s + 0.5 * (300.0 - problem.elapsed_s - res.time_s) + 1e-9
+        assert problem.elapsed_s + out.time_s <= 300.0
 
 
 def test_a_sure_candidate_goes_before_a_region_under_a_deadline() -> None:
@@ -205,7 +205,7 @@ def test_a_sure_candidate_goes_before_a_region_under_a_deadline() -> None:
         out = early_value_order(problem(loss), res)
         assert out.sequence[0] == first, loss
         assert out.utility == pytest.approx(res.utility)
-    # only 15 s of slack: the candidate-first tour (41 s) would spend more than half of it
+    # only 15 s of slack: the candidate-first tour (41 s) would end past t_limit
     res = exact_dp(problem(loss_l3(45.0)))
     assert early_value_order(problem(loss_l3(45.0)), res).sequence == res.sequence
 

@@ -29,7 +29,7 @@ from .order import OrderProblem, is_better, u_close
 
 MAX_DP_GROUPS = 18
 EARLY_VALUE_MAX_GROUPS = 8  # orders enumerated by early_value_order (8! = 40320)
-KEEP_SLACK_FRACTION = 0.5
+KEEP_SLACK_FRACTION = 0.0
 
 
 @dataclass
@@ -343,12 +343,13 @@ def early_value_order(problem: OrderProblem, res: SearchResult,
     (the loss is 0 there, soft or hard), so the minimum-time order is only one of many
     equally good ones, and it often leaves a sure candidate for last behind regions whose
     value is only expected. The plan is re-planned after every group and its estimates are
-    uncertain: value collected late is value at risk. So among the orders of the chosen set
-    that end before t_limit while keeping at least ``keep_slack_fraction`` of the
-    minimum-time order's slack (the margin that protects the deadline), this one minimises
-    the value-weighted completion time sum_g V_g t_end(g) (ties: shorter, then
-    lexicographically smaller). No deadline, no slack, one group, or more than
-    ``EARLY_VALUE_MAX_GROUPS``: ``res`` unchanged."""
+    uncertain: value planned late is value at risk, and when time runs out the deadline
+    guard drops the groups planned last. So among the orders of the chosen set that still
+    end before t_limit (keeping ``keep_slack_fraction`` of the minimum-time order's slack;
+    default none: U is what the plan promises), this one minimises the value-weighted
+    completion time sum_g V_g t_end(g) (ties: shorter, then lexicographically smaller). No
+    deadline, no slack, one group, or more than ``EARLY_VALUE_MAX_GROUPS``: ``res``
+    unchanged."""
     seq = list(res.sequence)
     loss = problem.loss
     if loss.kind not in ("soft", "hard") or not (2 <= len(seq) <= EARLY_VALUE_MAX_GROUPS) \
@@ -365,7 +366,7 @@ def early_value_order(problem: OrderProblem, res: SearchResult,
         t = t + problem.t_between_s[perms[:, j - 1], perms[:, j]] + problem.t_obs_s[perms[:, j]]
         weighted = weighted + problem.values[perms[:, j]] * t
     total = t + problem.t_to_goal_s[perms[:, -1]]
-    ok = np.isfinite(total) & (total <= cap_s)
+    ok = np.isfinite(total) & (total < cap_s)
     if not np.any(ok):
         return res
     idx = np.flatnonzero(ok)

@@ -55,8 +55,8 @@ class PlannerParams:
     only the objects not found yet (``PlannerState.found_by_class``); False = the paper's
     n̄_j per room whatever has been found (kept for the paper's own room, Table III).
     early_value_order: under a deadline, the chosen groups in the order that collects value
-    earliest while keeping half the slack (``search.early_value_order``); False = the
-    minimum-time order.
+    earliest among those that still end before t_limit (``search.early_value_order``);
+    False = the minimum-time order.
     """
 
     v_robot_m_s: float = 0.25
