@@ -59,6 +59,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import re
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -77,8 +78,8 @@ from services.planner.world_model import WorldModel, bearing
 log = logging.getLogger("planner")
 
 DONE, FAILED = 2, 3
-MAX_FAILURES = 3  # a refused move is retried on paths widened by the clearance margin
-MAX_WIDENINGS = 2  # ... by at most this many margins
+MAX_FAILURES = 3  # a refused move is retried around what the robot refused (_refused_segment)
+REFUSED_WAYPOINT = re.compile(r"waypoint (\d+)")  # robot_io's reasons name the waypoint
 MAX_VERIFY_ATTEMPTS = 4
 LOOK_AROUND_PAN_RAD = (-0.6, 0.0, 0.6)  # the paper's room (Fig. 10); node.start_headings
 OBSERVE_PAN_RAD = (-0.7, 0.0, 0.7)
@@ -162,7 +163,6 @@ class Executive:
     excluded: set[str] = field(default_factory=set)
     verify_attempts: Counter = field(default_factory=Counter)
     failed_views: dict[str, list[tuple[float, float]]] = field(default_factory=dict)
-    refused_moves: Counter = field(default_factory=Counter)  # per target group
     time_ratio: float = 1.0
     region_obs: RegionObservation | None = None
     refused_entries: list[tuple[float, float]] = field(default_factory=list)
@@ -300,14 +300,29 @@ class Executive:
     def _failed(self, step: Step, reason: str) -> None:
         log.warning("%s for %s failed: %s", step.action, step.group_id or "-", reason)
         self.queue.clear()
-        if step.action == "move":
-            self.refused_moves[step.group_id] += 1
+        if step.action == "move" and step.fields.get("path_x_m"):
+            a, b = self._refused_segment(step, reason)
+            log.info("the robot refused %s -> %s: planning around it", np.round(a, 2).tolist(),
+                     np.round(b, 2).tolist())
+            self.world.refuse(a, b, self.robot_xy)
         if step.action == "move" and step.group_id.startswith("region:") and step.target_xy:
             self.refused_entries.append(step.target_xy)
         if step.group_id and step.group_id not in ("initial", "home"):
             self.failures[step.group_id] += 1
             if self.failures[step.group_id] >= MAX_FAILURES:
                 self._exclude(step.group_id, f"failed {MAX_FAILURES} times: {reason}")
+
+    def _refused_segment(self, step: Step, reason: str
+                         ) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The segment of a refused move the robot objected to: the one ending at the
+        waypoint its reason names ("waypoint K", robot_io's wording), else the last one (a
+        viewpoint too close to furniture the map shows only the legs of)."""
+        f = step.fields
+        path = [(float(x), float(y)) for x, y in zip(f["path_x_m"], f["path_y_m"], strict=True)]
+        found = REFUSED_WAYPOINT.search(reason)
+        k = int(found.group(1)) if found else len(path) - 1
+        k = min(max(k, 0), len(path) - 1)
+        return (self.robot_xy if k == 0 else path[k - 1]), path[k]
 
     def _exclude(self, group_id: str, reason: str) -> None:
         members = group_id.split(":", 1)[-1].split("+")
@@ -587,9 +602,7 @@ class Executive:
                    ) -> Step | None:
         if math.dist(self.robot_xy, target) < 0.05:
             return Step("move", {"path_x_m": [], "path_y_m": []}, 0.0, group_id, target)
-        widen = min(self.refused_moves[group_id], MAX_WIDENINGS)
-        path = self.world.walk_path(self.robot_xy, target,
-                                    widen * self.world.clearance_margin_m)
+        path = self._path(self.robot_xy, target)
         if path is None:
             return None
         return Step("move", {"path_x_m": path[:, 0].tolist(), "path_y_m": path[:, 1].tolist()},

@@ -150,7 +150,7 @@ def build_handler(argv: list[str]) -> Executive:
                        unknown_clearance_m=sc.robot.refuse_radius_m + UNKNOWN_CELL_M,
                        look_rings_m=look_rings(sc),
                        room_outline_m=tuple((float(x), float(y)) for x, y in sc.room.outline_m),
-                       clearance_margin_m=sc.robot.clearance_margin_m)
+                       refuse_radius_m=sc.robot.refuse_radius_m)
     if args.planner == "greedy":
         # explore_lite-style: a frontier at least one robot diameter long; an observed or
         # refused goal blacklists the frontier cells within that distance

@@ -47,20 +47,17 @@ class WorldModel:
     # unlooked regions (services.planner.core.unlooked): off = the paper's LRF regions only
     look_rings_m: tuple[float, ...] = ()  # ring radii of their entry points; () = off
     room_outline_m: tuple[tuple[float, float], ...] = ()  # the room prior; () = unknown
-    clearance_margin_m: float = 0.1  # the robot's declared margin (RobotSpec): the step by
-    # which a path is widened after the robot refused one (walk_path's extra clearance)
+    refuse_radius_m: float = 0.2  # robot_io refuses paths closer than this to obstacles
+    refused_m: list[tuple[tuple[float, float], ...]] = field(default_factory=list)
     _unlooked: tuple[list[UnlookedRegion], float] | None = field(default=None, repr=False)
     _field: TravelTimeField | None = field(default=None, repr=False)
     _safe_field: TravelTimeField | None = field(default=None, repr=False)
     _blocking: np.ndarray | None = field(default=None, repr=False)
-    _wide: dict[float, tuple[TravelTimeField, TravelTimeField]] = field(
-        default_factory=dict, repr=False)
 
     def update(self, topic_name: str, msg: Any) -> None:
         """Keep the newest message of each input topic."""
         if topic_name == "/map":
             self.grid, self._field, self._safe_field, self._blocking = msg, None, None, None
-            self._wide = {}
             self._unlooked = None
         elif topic_name == "/mapper/regions":
             self.regions = msg
@@ -80,7 +77,9 @@ class WorldModel:
     def field(self) -> TravelTimeField:
         """The travel-time graph on the newest map (built once per map)."""
         if self._field is None:
-            self._field = TravelTimeField(self._occupancy(), self.robot_radius_m)
+            occ = self._occupancy()
+            self._field = TravelTimeField(occ, self.robot_radius_m,
+                                          blocked=self._refused_mask(occ))
         return self._field
 
     def _occupancy(self) -> OccupancyMap:
@@ -112,7 +111,8 @@ class WorldModel:
             occ = self.field().map
             self._safe_field = TravelTimeField(
                 occ, self.robot_radius_m, unknown_clearance_m=self.unknown_clearance_m,
-                snap_tolerance_m=self.unknown_clearance_m + 2 * occ.resolution_m)
+                snap_tolerance_m=self.unknown_clearance_m + 2 * occ.resolution_m,
+                blocked=self._refused_mask(occ))
         return self._safe_field
 
     def _footprint_diagonal_m(self) -> float:
@@ -161,40 +161,18 @@ class WorldModel:
             return None
         return (float(near[0][0]), float(near[0][1]))
 
-    def _fields(self, extra_clearance_m: float) -> list[TravelTimeField]:
-        """The fields a path is searched on, safest first: clear of unknown space, then
-        not; with ``extra_clearance_m`` > 0 both keep that much farther from obstacles."""
-        if extra_clearance_m <= 0.0:
-            return [self.safe_field(), self.field()] if self.unknown_clearance_m > 0 \
-                else [self.field()]
-        key = round(float(extra_clearance_m), 3)
-        if key not in self._wide:
-            occ, radius_m = self.field().map, self.robot_radius_m + key
-            clear_m = self.unknown_clearance_m + key
-            self._wide[key] = (
-                TravelTimeField(occ, radius_m, unknown_clearance_m=clear_m,
-                                snap_tolerance_m=clear_m + 2 * occ.resolution_m),
-                TravelTimeField(occ, radius_m, snap_tolerance_m=key + 2 * occ.resolution_m))
-        return list(self._wide[key])
-
-    def walk_path(self, a_xy: tuple[float, float], b_xy: tuple[float, float],
-                  extra_clearance_m: float = 0.0) -> np.ndarray | None:
+    def walk_path(self, a_xy: tuple[float, float], b_xy: tuple[float, float]
+                  ) -> np.ndarray | None:
         """The waypoints the robot is sent along from a to b (not including a; None if
         unreachable): the shortest path keeping clear of unknown space if there is one,
         else the shortest path; collinear grid points dropped, then pulled straight. From
-        a point inside the inflated map the robot first steps to :meth:`escape_xy`.
-
-        ``extra_clearance_m``: keep that much more than the robot radius from everything the
-        map shows (after the robot refused a path: it knows an obstacle the map does not
-        show whole, e.g. a table top above its legs); falls back to the normal clearance
-        when no such path exists."""
+        a point inside the inflated map the robot first steps to :meth:`escape_xy`."""
         escape = self.escape_xy(a_xy)
         if escape is not None:
-            rest = self.walk_path(escape, b_xy, extra_clearance_m)
+            rest = self.walk_path(escape, b_xy)
             return None if rest is None else np.vstack([np.asarray([escape]), rest])
-        fields = self._fields(extra_clearance_m)
-        if extra_clearance_m > 0.0:
-            fields += self._fields(0.0)
+        fields = [self.safe_field(), self.field()] if self.unknown_clearance_m > 0 \
+            else [self.field()]
         for fld in fields:
             path = fld.shortest_path(np.asarray(a_xy), np.asarray(b_xy))
             if path is None or len(path) == 0:
@@ -203,6 +181,38 @@ class WorldModel:
             if len(path):
                 return self.pull_straight(a_xy, path, fld)
         return None
+
+    def refuse(self, a_xy: tuple[float, float], b_xy: tuple[float, float],
+               robot_xy: tuple[float, float]) -> None:
+        """The robot refused to walk from a to b: an obstacle the map does not show (whole)
+        stands within its refuse radius of that segment (a table top between the legs the
+        LRF sees, a box side it has not scanned). No path or viewpoint uses the cells within
+        ``refuse_radius_m`` of it for the rest of the mission, except around where the robot
+        stands (within that radius plus a cell: it must be able to leave)."""
+        self.refused_m.append(((float(a_xy[0]), float(a_xy[1])),
+                               (float(b_xy[0]), float(b_xy[1])),
+                               (float(robot_xy[0]), float(robot_xy[1]))))
+        self._field = self._safe_field = None
+        self._blocking = self._unlooked = None
+
+    def _refused_mask(self, occ: OccupancyMap) -> np.ndarray | None:
+        """Cells within ``refuse_radius_m`` of a refused segment (None if there is none)."""
+        if not self.refused_m:
+            return None
+        geo = occ.geometry
+        xs, ys = geo.centre_grids()
+        pts = np.stack([xs, ys], axis=-1)
+        mask = np.zeros(geo.shape, dtype=bool)
+        keep_m = self.refuse_radius_m + geo.resolution_m  # the robot can leave any way
+        for a, b, robot in self.refused_m:
+            a_, b_ = np.asarray(a), np.asarray(b)
+            ab = b_ - a_
+            t = np.clip(((pts - a_) @ ab) / max(float(ab @ ab), 1e-12), 0.0, 1.0)
+            d = np.linalg.norm(pts - (a_ + t[..., None] * ab), axis=-1)
+            near = d <= self.refuse_radius_m
+            near &= np.linalg.norm(pts - np.asarray(robot), axis=-1) > keep_m
+            mask |= near
+        return mask
 
     def pull_straight(self, start_xy: tuple[float, float], path: np.ndarray,
                       fld: TravelTimeField | None = None) -> np.ndarray:

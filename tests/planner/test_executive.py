@@ -112,21 +112,31 @@ def test_look_around_then_plan_once_consistent(grid_msg) -> None:
 
 
 def test_failed_action_retried_then_group_dropped(grid_msg) -> None:
+    """Every move refused: each refusal is planned around (no retry walks the refused
+    segment again), and a group is dropped after MAX_FAILURES of its moves failed."""
     ex = build_handler(["--scenario", "paper_fig10", "--loss", "none"])
     ex.start()
     ex.handle(status(1, 2, 5 * S, START))
     outs = consistent(ex, grid_msg, 5 * S)
     first = commands(outs)[0]
     group = ex.in_flight.group_id
-    t = 6 * S
-    for attempt in range(MAX_FAILURES):
+    t, sent = 6 * S, {}
+    for _ in range(4 * MAX_FAILURES):
+        if ex.in_flight is None or ex.in_flight.group_id == "home":
+            break
+        step = ex.in_flight
+        path = tuple(zip(step.fields["path_x_m"], step.fields["path_y_m"], strict=True))
+        assert path not in sent.get(step.group_id, []), "a refused path was sent again"
+        sent.setdefault(step.group_id, []).append(path)
         outs = list(ex.handle(status(ex.in_flight_id, 3, t, START, reason="blocked")))
         outs += consistent(ex, grid_msg, t)
         t += S
-        assert commands(outs), f"no new command after failure {attempt + 1}"
-    assert group.split(":", 1)[1].split("+")[0] in ex.excluded
-    assert all(group not in p["groups"] for p in ex.plans[-1:])
-    assert first.command_id < ex.in_flight_id
+    dropped = [g for g, n in ex.failures.items() if n == MAX_FAILURES]
+    assert dropped and max(ex.failures.values()) == MAX_FAILURES
+    for g in dropped:
+        assert set(g.split(":", 1)[1].split("+")) <= ex.excluded
+        assert all(g not in p["groups"] for p in ex.plans[-1:])
+    assert group in sent and first.command_id < ex.next_id - 1
 
 
 def test_unreachable_region_and_viewpoints_are_dropped(grid_msg) -> None:

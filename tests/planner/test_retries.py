@@ -5,8 +5,8 @@
   P = 0 for that candidate.
 - Paths stay inside the room prior's outline (the robot refuses poses outside it) although the
   LRF maps free floor through the doorway.
-- A refused move is retried on a path that keeps the robot's clearance margin farther from
-  everything the map shows.
+- A refused move is planned around: no path or viewpoint uses the cells within the robot's
+  refuse radius of the segment it refused.
 - Under a deadline the chosen groups are collected in the order that secures value earliest
   (same set, same U: it still ends before t_limit); no deadline: the minimum-time order.
 - The learned time margin also feeds the soft loss.
@@ -113,7 +113,7 @@ OUTLINE = ((0.5, 0.5), (4.5, 0.5), (4.5, 4.5), (0.5, 4.5))
 
 def _world(outline) -> WorldModel:
     world = WorldModel(0.3, 1.4, {}, AppearanceModel.load(), room_outline_m=outline,
-                       clearance_margin_m=0.1)
+                       refuse_radius_m=0.2)
     world.update("/map", _room_map(outside_free=True))
     return world
 
@@ -144,15 +144,47 @@ def _clearance_m(world: WorldModel, start, path: np.ndarray) -> float:
     return float(np.min(np.linalg.norm(samples[:, None] - cells[None], axis=-1)))
 
 
-def test_a_widened_path_keeps_the_clearance_margin_farther() -> None:
+def _distance_to_segment_m(samples: np.ndarray, a, b) -> np.ndarray:
+    a_, b_ = np.asarray(a, float), np.asarray(b, float)
+    t = np.clip(((samples - a_) @ (b_ - a_)) / float((b_ - a_) @ (b_ - a_)), 0.0, 1.0)
+    return np.linalg.norm(samples - (a_ + t[:, None] * (b_ - a_)), axis=1)
+
+
+def test_a_refused_segment_is_walked_around() -> None:
     world = _world(OUTLINE)
     a, b = (1.5, 2.0), (1.5, 3.0)  # around the partition's end at x = 2.5
-    normal = world.walk_path(a, b)
-    wide = world.walk_path(a, b, extra_clearance_m=0.1)
-    c_normal, c_wide = _clearance_m(world, a, normal), _clearance_m(world, a, wide)
-    assert c_normal < 0.35 <= c_wide + 0.025, (c_normal, c_wide)  # within half a cell
-    # no path that wide: the normal one
-    assert world.walk_path(a, b, extra_clearance_m=5.0) is not None
+    first = world.walk_path(a, b)
+    seq = np.vstack([np.asarray([a]), first])
+    k = int(np.argmax(seq[1:, 0]))  # the leg that rounds the partition's end
+    refused = (tuple(seq[k]), tuple(seq[k + 1]))
+    world.refuse(*refused, robot_xy=a)
+    again = world.walk_path(a, b)
+    assert again is not None
+    seq = np.vstack([np.asarray([a]), again])
+    samples = np.concatenate([np.linspace(p, q, 40)
+                              for p, q in zip(seq[:-1], seq[1:], strict=True)])
+    far = _distance_to_segment_m(samples, *refused) > world.refuse_radius_m - 0.05
+    near_start = np.linalg.norm(samples - np.asarray(a), axis=1) < 0.1
+    assert np.all(far | near_start)
+
+
+def test_the_executive_plans_around_a_refused_waypoint(grid_msg) -> None:
+    ex = build_handler(["--scenario", "paper_fig10", "--loss", "none"])
+    ex.start()
+    ex.handle(status(1, 2, 5 * S, START))
+    consistent(ex, grid_msg, 5 * S)
+    move = ex.in_flight
+    path = np.column_stack([move.fields["path_x_m"], move.fields["path_y_m"]])
+    k = len(path) - 1
+    reason = f"segment to waypoint {k} {path[k].round(3).tolist()} passes 0.15 m from x"
+    outs = list(ex.handle(status(ex.in_flight_id, 3, 6 * S, START, reason=reason)))
+    outs += consistent(ex, grid_msg, 6 * S)
+    nxt = commands(outs)[0]
+    assert nxt.action == "move" and len(nxt.path_x_m)
+    a = START if k == 0 else path[k - 1]
+    assert ex.world.refused_m[0][:2] == (tuple(map(float, a)), tuple(map(float, path[k])))
+    end = np.array([[nxt.path_x_m[-1], nxt.path_y_m[-1]]])
+    assert _distance_to_segment_m(end, a, path[k])[0] > ex.world.refuse_radius_m - 0.05
 
 
 def _brute_early(problem: OrderProblem, res) -> list[int]:

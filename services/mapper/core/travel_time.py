@@ -116,7 +116,9 @@ class TravelTimeField:
     def __init__(self, occ_map: OccupancyMap, robot_radius_m: float, *,
                  unknown_is_free: bool = False, connectivity: int = 16,
                  snap_tolerance_m: float = 0.2, occupied_min: int = OCCUPIED_MIN,
-                 unknown_clearance_m: float = 0.0) -> None:
+                 unknown_clearance_m: float = 0.0, blocked: np.ndarray | None = None) -> None:
+        """``blocked``: optional bool ``(height, width)`` cells the robot may not stand on
+        whatever the map says (e.g. where it refused to go)."""
         if connectivity not in (8, 16):
             raise ValueError(f"connectivity must be 8 or 16, got {connectivity}")
         if not (math.isfinite(snap_tolerance_m) and snap_tolerance_m >= 0.0):
@@ -133,6 +135,8 @@ class TravelTimeField:
                                             unknown_is_free=unknown_is_free,
                                             occupied_min=occupied_min,
                                             unknown_clearance_m=unknown_clearance_m)
+        if blocked is not None:
+            self.traversable &= ~np.asarray(blocked, dtype=bool).reshape(self.geometry.shape)
         self.traversable.setflags(write=False)
         h, w = self.geometry.shape
         self._node_of_cell = np.full(h * w, -1, dtype=np.int64)
