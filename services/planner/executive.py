@@ -531,9 +531,23 @@ class Executive:
         outputs = [Output(schema.PLAN, self._plan_msg(plan))]
         steps = self._steps_for(plan)
         if not steps:
-            return outputs + self._go_home("nothing left worth observing")
+            return outputs + self._go_home(self._why_home(plan))
         self.queue = steps[1:]
         return outputs + self._issue(steps[0], charge=True)
+
+    def _why_home(self, plan: Plan) -> str:
+        """Why a plan with no group sends the robot home: nothing worth observing is left,
+        or (under a deadline) what is left is worth something but does not fit."""
+        left = sorted(g.id for g in plan.groups if g.value > 0.0)
+        if not left:
+            return "nothing left worth observing"
+        kind = self.mission.loss.kind
+        what = ", ".join(left[:4]) + (f" and {len(left) - 4} more" if len(left) > 4 else "")
+        if kind == "hard":
+            return f"deadline: {what} would not end before t_limit"
+        if kind == "soft":
+            return f"deadline: {what} not worth its lateness"
+        return f"nothing left worth observing ({what}: no reachable plan)"
 
     def _planning_params(self) -> PlannerParams:
         """The parameters planning uses: the declared ones plus what the motion model says

@@ -174,12 +174,13 @@ def test_heartbeats_while_acting_and_summary_at_home(grid_msg) -> None:
     ex.start()
     assert [c.action for c in commands(ex.tick(0.5))] == ["heartbeat"]
     ex.handle(status(1, 2, 5 * S, START))
-    # a deadline already past: nothing is worth observing; the robot is home: summary
+    # a deadline already past: what is left would end too late; the robot is home: summary
     outs = consistent(ex, grid_msg, 5 * S, candidates={"states": {"A-1": 1}})
     summaries = [o.msg for o in outs if o.topic is schema.SUMMARY]
     assert len(summaries) == 1
     doc = json.loads(summaries[0].json)
-    assert doc["stop_reason"] == "nothing left worth observing"
+    assert doc["stop_reason"] == ("deadline: obj:B-1, obj:C-1, region:R1 would not end "
+                                  "before t_limit")
     assert [v["class"] for v in doc["verified"]] == ["A"]
     assert sorted(c["class"] for c in doc["candidates"]) == ["B", "C"]
     assert doc["plans"] and math.isclose(doc["total_time_s"], 0.0)
