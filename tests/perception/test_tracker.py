@@ -72,3 +72,17 @@ def test_close_detection_joins_the_track_and_converging_tracks_merge():
                    _det("A", [3.45, 1.0, 0.9], cam=(2.0, 1.0, 1.4))], 3.0 + k)
     assert [t.id for t in tr.tracks] == ["A-1"]
     assert tr.tracks[0].detections >= 10
+
+
+def test_a_verified_detection_re_seats_a_track_that_fused_two_boxes():
+    """Two A boxes 1 m apart seen from 7 m as one blob (or alternately, inside the wide
+    across-ray gate) make one track between them; SIFT then verifies one of them from 1.5 m:
+    the verified track stands where that box is, not between the two."""
+    box_1, box_2 = np.array([6.69, 1.43, 0.2]), np.array([7.73, 0.53, 0.2])
+    tr = Tracker(sizes_m={"A": (0.4, 0.4, 0.4)})
+    tr.update([_det("A", (box_1 + box_2) / 2, (0.5, 1.0, 1.4))], 0.0)
+    track = tr.tracks[0]
+    near = _det("A", box_2 + [0.05, 0.0, 0.0], (6.3, 0.5, 1.4))
+    assert tr.pin(track, near)
+    assert np.linalg.norm(track.position_m[:2] - box_2[:2]) < 0.1
+    assert not tr.pin(track, _det("A", box_2, (6.3, 0.5, 1.4)))  # already there: kept

@@ -159,6 +159,8 @@ class PerceptionCore:
             if verify and det.range_m <= self.cfg.verify_max_range_m:
                 cand = verification_candidate(det, depth, intr, self.sizes_m[det.class_name])
                 scores = self.verifier.verify(rgb, det.class_name, cand)
+                if scores.verified and tr.state != VERIFIED and self.tracker.pin(tr, det):
+                    self.counts["reseated"] += 1
                 self._apply_scores(tr, scores, intr, pose, self._partly_hidden(det, intr))
             obs.append(Observation(det, tr.id, scores))
         return FrameResult(stamp, obs)

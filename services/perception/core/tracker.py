@@ -206,6 +206,21 @@ class Tracker:
         tr.detections += 1
         tr.last_stamp_s = stamp_s
 
+    def pin(self, tr: Track, det: Detection) -> bool:
+        """SIFT verified the object of ``det``: if the track's estimate lies horizontally
+        farther than the class's radius from that detection, it fused views of two boxes of
+        the class (seen from far, where the across-ray gate is wide: module docstring), and
+        the verified object is the detected one, so the track restarts from ``det``. Returns
+        whether it did."""
+        y = np.asarray(det.position_m, dtype=float) - tr.kf.x.reshape(3)
+        if float(np.linalg.norm(y[:2])) <= self.radius_m(tr.class_name):
+            return False
+        log.info("track %s re-seated on its verified detection (%.2f m from its estimate)",
+                 tr.id, float(np.linalg.norm(y[:2])))
+        tr.kf.x = np.asarray(det.position_m, dtype=float).reshape(3, 1)
+        tr.kf.P = self.detection_cov(det)
+        return True
+
     def update(self, detections: list[Detection], stamp_s: float) -> list[Track | None]:
         """Associate one image's detections and fuse them; returns the track of each detection
         (same order; None for a detection with a non-finite position, ignored and logged)."""
