@@ -75,6 +75,25 @@ def test_parallel_strategy_wins_for_close_candidates_and_both_are_evaluated():
     assert g.value == 110.0
 
 
+def test_parallel_views_that_recognise_nobody_are_no_strategy():
+    """Failed views (P = 0) around two candidates' centroid: the parallel strategy would only
+    be the cheapest way of giving up; the group is verified one member after the other."""
+    a, c = (8.0, 0.0), (8.4, 0.3)
+    centre = np.mean([a, c], axis=0)
+
+    def model(vps, obj_xy, cls):
+        p = MODEL(vps, obj_xy, cls)
+        near_centre = np.linalg.norm(np.asarray(vps) - centre, axis=1) < 3.05
+        return np.where(near_centre[:, None], 0.0, p)
+
+    state = _state([Candidate("a", "A", a), Candidate("c", "C", c)])
+    plan = plan_observations(state, PARAMS, loss_l1(), EUCLID, model)
+    g = plan.groups[0]
+    assert g.detail["parallel_s"] == math.inf and g.strategy == "sequential"
+    target = np.asarray(plan.next_action.target_m)
+    assert np.linalg.norm(target - centre) >= 3.05  # a view that can recognise a member
+
+
 def test_far_apart_candidates_are_separate_groups_and_sequential_is_used_within():
     state = _state([Candidate("a", "A", (8.0, 0.0)), Candidate("b", "B", (14.5, 0.0))])
     plan = plan_observations(state, PARAMS, loss_l1(), EUCLID, MODEL)

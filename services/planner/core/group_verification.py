@@ -153,6 +153,8 @@ def parallel(ctx: VerifyContext, members: list[CandidateView], pv: ParallelView 
     vp = pv.vp_idx
     pc = np.clip(pv.p_by_member, 0.0, 1.0)
     p_any = 1.0 - np.prod(1.0 - pc, axis=0)
+    if not np.any(p_any > 0.0):  # no view recognises any member: the chain would only be
+        return none  # the cheap way of giving up at once, not a way of verifying the group
     exit_s = np.zeros(vp.size)
     exact, gap = True, 0.0
     for k, x in enumerate(vp):
