@@ -2,17 +2,21 @@
 
     eis bench rooms --n 50 [--seed0 S | --seeds S1,S2,...] [--losses none,soft,hard] [--t-limit 60]
                     [--planners eis,greedy] [--workers W] [--ray auto|ADDRESS]
-                    [--run-timeout-s 900] -o DIR
+                    [--run-timeout-s 900] [--kill-random] -o DIR
 
 Writes ``DIR/rooms/<name>.toml`` (the generated rooms), ``DIR/runs/<room>_<planner>_<loss>/``
 (each mission's recording.mcap, summary.json, bench.log), ``DIR/results.csv`` (one row per
 run, oracle included; definitions in :mod:`services.bench.metrics`), ``DIR/report.md`` with
 its PNG plots, and prints the final table. Ray is imported only with ``--ray``.
+``--kill-random`` kills -9 one of mapper, perception, planner, recorder once per run, drawn
+with the moment from the room's seed (``services.bench.run.kill_plan``); the rows and a
+table of kills say what was killed when, the restarts and when it served again.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import shlex
 import sys
@@ -64,6 +68,9 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
                    help="run each mission as a Ray task on this cluster instead")
     r.add_argument("--run-timeout-s", type=float, default=900.0,
                    help="wall-time budget of one mission; then it is killed (status timeout)")
+    r.add_argument("--kill-random", action="store_true",
+                   help="kill -9 one of mapper, perception, planner, recorder once per run, "
+                        "which and when drawn from the room's seed (eis up restarts it)")
     r.add_argument("-o", "--out", type=Path, required=True, help="output folder")
     return p.parse_args(argv)
 
@@ -83,6 +90,8 @@ def run_rooms(args: argparse.Namespace, command: str) -> int:
     sweep = rooms.make_rooms(seeds, out)
     jobs = rooms.make_jobs(sweep, args.planners, args.losses, args.t_limit, out,
                            args.run_timeout_s)
+    if args.kill_random:
+        jobs = [dataclasses.replace(j, kill_random=True) for j in jobs]
     rows = rooms.oracle_rows(sweep, args.losses, args.t_limit)
     bar = _progress(len(jobs))
 
@@ -102,6 +111,8 @@ def run_rooms(args: argparse.Namespace, command: str) -> int:
     wall_s = time.perf_counter() - t0_s
     md = report.write_report(rows, out, command, wall_s)
     print(report.format_table(report.table(rows)))
+    if args.kill_random or any(int(r.get("restarts") or 0) for r in rows):
+        print(report.format_kills(rows))
     print(f"{len(jobs)} missions + {len(rows) - len(jobs)} oracle rows in {wall_s:.0f} s wall;"
           f" wrote {out / 'results.csv'}, {md}")
     return 0

@@ -19,9 +19,9 @@ COLUMNS: tuple[str, ...] = (
     "room", "seed", "planner", "loss", "t_limit", "total_time_s", "overshoot_s", "value",
     "loss_value", "utility", "true_objects", "verified", "missed", "ghosts",
     "false_verifications", "unknown_area_m2", "stop_reason", "wall_s", "sim_per_wall",
-    "status", "error",
+    "status", "error", "killed", "kill_at", "restarts", "serving_after_s",
 )
-WALL_COLUMNS: tuple[str, ...] = ("wall_s", "sim_per_wall")
+WALL_COLUMNS: tuple[str, ...] = ("wall_s", "sim_per_wall", "serving_after_s")
 PLANNERS = ("eis", "greedy", "oracle")
 LOSSES = ("none", "soft", "hard")
 COLOURS = {"eis": "tab:blue", "greedy": "tab:orange", "oracle": "tab:green"}
@@ -86,13 +86,17 @@ def table(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                 "mean_unknown_m2": _mean([r["unknown_area_m2"] for r in ok]),
                 "mean_sim_per_wall": _mean([r["sim_per_wall"] for r in ok]),
                 "crashes": len(sel) - len(ok),
+                "max_total_s": max((t for r in ok
+                                    if not math.isnan(t := float(r.get("total_time_s", "nan")))),
+                                   default=math.nan) if planner != "oracle" else None,
+                "restarts": sum(int(r.get("restarts") or 0) for r in sel),
             })
     return out
 
 
 HEADERS = ("loss", "planner", "runs", "overshoots (hard)", "max over s", "mean U", "% oracle",
            "verified/true", "missed", "ghosts", "false ver", "unknown m2", "sim/wall",
-           "crashed")
+           "crashed", "max total s", "restarts")
 
 
 def _cells(t: dict[str, Any]) -> list[str]:
@@ -104,13 +108,40 @@ def _cells(t: dict[str, Any]) -> list[str]:
             num(t["pct_oracle"], ".0f"), f"{t['verified']}/{t['true_objects']}",
             str(t["missed"]), str(t["ghosts"]), str(t["false_ver"]),
             num(t["mean_unknown_m2"], ".2f"), num(t["mean_sim_per_wall"], ".1f"),
-            str(t["crashes"])]
+            str(t["crashes"]), num(t["max_total_s"], ".1f"), str(t["restarts"])]
 
 
 def format_table(entries: Sequence[dict[str, Any]]) -> str:
     """The table as aligned plain text."""
     lines = [list(HEADERS), *(_cells(t) for t in entries)]
     widths = [max(len(line[i]) for line in lines) for i in range(len(HEADERS))]
+    return "\n".join("  ".join(c.rjust(w) for c, w in zip(line, widths, strict=True))
+                     for line in lines)
+
+
+KILL_HEADERS = ("room", "planner", "loss", "killed", "at", "restarts", "serving after s",
+                "status", "verified", "total s")
+
+
+def kill_rows(rows: Sequence[dict[str, Any]]) -> list[list[str]]:
+    """One line per mission run (the oracle's rows aside): its kill and how the run ended."""
+    def num(x: Any, fmt: str) -> str:
+        try:
+            value = float(x)
+        except (TypeError, ValueError):
+            return "-"
+        return "-" if math.isnan(value) else format(value, fmt)
+
+    return [[str(r["room"]), str(r["planner"]), str(r["loss"]), str(r.get("killed") or "-"),
+             str(r.get("kill_at") or "-"), str(r.get("restarts") or 0),
+             num(r.get("serving_after_s"), ".1f"), str(r["status"]), str(r["verified"]),
+             num(r["total_time_s"], ".1f")] for r in rows if r["planner"] != "oracle"]
+
+
+def format_kills(rows: Sequence[dict[str, Any]]) -> str:
+    """The kills of a sweep as aligned plain text."""
+    lines = [list(KILL_HEADERS), *kill_rows(rows)]
+    widths = [max(len(line[i]) for line in lines) for i in range(len(KILL_HEADERS))]
     return "\n".join("  ".join(c.rjust(w) for c, w in zip(line, widths, strict=True))
                      for line in lines)
 
@@ -248,6 +279,11 @@ def write_report(rows: Sequence[dict[str, Any]], out_dir: Path, command: str,
         plot(rows, out_dir / name, plt)
         parts += [f"## {title}", "", f"![{title}]({name})", ""]
     parts += ["## Table", "", markdown_table(table(rows)), ""]
+    if any(r.get("killed") or int(r.get("restarts") or 0) for r in rows):
+        parts += ["## Kills and restarts", "",
+                  "| " + " | ".join(KILL_HEADERS) + " |", "|" + "---|" * len(KILL_HEADERS)]
+        parts += ["| " + " | ".join(line) + " |" for line in kill_rows(rows)]
+        parts.append("")
     bad = [r for r in rows if r["status"] != "ok"]
     if bad:
         parts += ["## Failed runs", ""]

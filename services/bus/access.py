@@ -47,6 +47,10 @@ Rules of an identity (its username), on keys of ``domain_id``:
   (queries, heartbeat subscribers) on ``<domain>/<topic>/**/@adv/**``; each reader may query
   there, see the publisher tokens and heartbeats, receive the replies, and declare its own
   subscriber token under ``.../@adv/sub/**``.
+- the recovery caches (``services.bus.mission_log.recovery_depth``): every owner's publisher
+  of every topic keeps its last samples, with the same cache rules as above; only the
+  recorder, restarted after a crash, asks for them, so it has the readers' history rules on
+  every topic it reads.
 
 - the mission's log (``services.bus.mission_log``): the recorder declares the queryable on
   ``eis/@log/<domain>/**`` and replies; every other identity may query, and receive the
@@ -117,9 +121,12 @@ def cache_keys(topic: schema.Topic, domain_id: int) -> str:
 
 
 def _latched_rules(identity: str, domain_id: int) -> list[dict[str, Any]]:
-    """The rules of the advanced publisher and subscriber of TRANSIENT_LOCAL topics."""
-    owned = [t for t in schema.owned_by(identity) if t.qos.transient_local]
-    read = [t for t in schema.read_by(identity) if t.qos.transient_local]
+    """The rules of the advanced publisher and subscriber of TRANSIENT_LOCAL topics, and of
+    the recovery caches of every topic (its owner serves, the recorder asks)."""
+    owned = list(schema.owned_by(identity))
+    read = [t for t in schema.read_by(identity)
+            if t.qos.transient_local or identity == schema.RECORDER]
+    latched = [t for t in read if t.qos.transient_local]
     return [
         _rule(f"{identity}/cache", ["declare_queryable", "liveliness_token", "put"], "ingress",
               (cache_keys(t, domain_id) for t in owned)),
@@ -135,7 +142,7 @@ def _latched_rules(identity: str, domain_id: int) -> list[dict[str, Any]]:
         _rule(f"{identity}/heartbeat", ["put", "liveliness_token"], "egress",
               (advanced_keys(t, domain_id) for t in read)),
         _rule(f"{identity}/detected", ["liveliness_token"], "ingress",
-              (f"{domain_id}/{t.key_name}/**/@adv/sub/**" for t in read)),
+              (f"{domain_id}/{t.key_name}/**/@adv/sub/**" for t in latched)),
     ]
 
 

@@ -23,6 +23,14 @@ second of data). :func:`read_recording` reads such a file: it finds no summary s
 once, and returns every complete message, including those in the complete zstd blocks of a
 partly written last chunk.
 
+A recorder restarted after a crash continues the recording in a new *segment* file next to the
+first: ``NAME.mcap``, then ``NAME.1.mcap``, ``NAME.2.mcap``, ... (:func:`next_segment_path`).
+Every reader here opens a recording as all its segments (:func:`recording_segments`): their
+messages merged in log-time order, a message stored in two segments (its topic, publisher GID
+and sequence, or without a publisher its payload and publish time) yielded once, from the
+segment that comes first in that order. A path that names one segment (``NAME.1.mcap``)
+reads that file alone.
+
 Channels whose topic is not in :mod:`services.bus.schema` (or whose schema name differs from
 the table's type) are *yielded*, with an ad-hoc :class:`Topic` built from the channel topic and
 the schema name (one warning per channel), so tools can show and replay foreign recordings;
@@ -33,14 +41,16 @@ Channels that cannot hold ROS 2 messages (no schema, or an encoding other than `
 
 from __future__ import annotations
 
+import hashlib
 import heapq
 import io
 import logging
 import os
+import re
 import struct
 import zlib
 from collections import Counter
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
@@ -337,6 +347,23 @@ class RecordedMessage(NamedTuple):
     publish_time_ns: int
 
 
+class StoredMessage(NamedTuple):
+    """A recorded message and what identifies it across a recording's segments."""
+
+    message: RecordedMessage
+    publisher: str  # hex GID of its publisher (the channel's ``publisher_gid``; "" unknown)
+    sequence: int  # the publisher's sequence number, mod 2**32 (0: unknown)
+
+    def key(self) -> tuple:
+        """The same for every copy of this message: (topic, publisher, sequence), or without
+        a known publisher and sequence (topic, publish time, payload digest)."""
+        m = self.message
+        if self.publisher and self.sequence:
+            return (m.topic.name, self.publisher, self.sequence)
+        return (m.topic.name, "", m.publish_time_ns,
+                hashlib.blake2b(m.payload, digest_size=16).digest())
+
+
 @dataclass
 class TopicInfo:
     """What a recording holds on one channel."""
@@ -349,11 +376,11 @@ class TopicInfo:
 
 @dataclass
 class RecordingInfo:
-    """The facts ``eis info`` prints about a recording."""
+    """The facts ``eis info`` prints about a recording (one file, or all its segments)."""
 
     path: Path
     size_bytes: int
-    complete: bool  # has a summary section (closed cleanly)
+    complete: bool  # has a summary section (closed cleanly); of segments: all have
     message_count: int
     start_ns: int | None
     end_ns: int | None
@@ -362,6 +389,8 @@ class RecordingInfo:
     chunk_count: int
     topics: list[TopicInfo] = field(default_factory=list)
     problem: str = ""  # why it is incomplete
+    segments: list[RecordingInfo] = field(default_factory=list)  # per file, if more than one
+    duplicates: int = 0  # messages stored in two segments, counted once
 
     @property
     def duration_ns(self) -> int:
@@ -371,34 +400,108 @@ class RecordingInfo:
         return self.end_ns - self.start_ns
 
 
+_SEGMENT_INDEX = re.compile(r"\.([1-9][0-9]*)$")
+
+
+def recording_segments(path: str | os.PathLike[str]) -> list[Path]:
+    """The files of the recording at ``path`` (``NAME.mcap``): that file, then the segments a
+    restarted recorder continued in (``NAME.1.mcap``, ``NAME.2.mcap``, ...), those that
+    exist, in index order. Any other path (``NAME.1.mcap`` included) is that file alone."""
+    path = Path(path)
+    found: list[tuple[int, Path]] = []
+    if path.suffix == ".mcap" and path.parent.is_dir():
+        for other in path.parent.iterdir():
+            if other.suffix != path.suffix or not other.stem.startswith(path.stem + "."):
+                continue
+            match = _SEGMENT_INDEX.fullmatch(other.stem[len(path.stem):])
+            if match and other.is_file():
+                found.append((int(match.group(1)), other))
+    segments = [p for _, p in sorted(found)]
+    return ([path] if path.exists() or not segments else []) + segments
+
+
+def next_segment_path(path: str | os.PathLike[str]) -> Path:
+    """Where a restarted recorder continues the recording at ``path``: ``path`` itself if
+    nothing was recorded there yet, else ``NAME.<k>.mcap`` after the last segment."""
+    path = Path(path)
+    segments = [p for p in recording_segments(path) if p.exists()]
+    if not segments:
+        return path
+    last = _SEGMENT_INDEX.search(segments[-1].stem) if segments[-1] != path else None
+    index = int(last.group(1)) + 1 if last else 1
+    return path.with_name(f"{path.stem}.{index}{path.suffix}")
+
+
 def read_recording(
     path: str | os.PathLike[str], topics: Iterable[Topic | str] | None = None
 ) -> Iterator[RecordedMessage]:
-    """Messages of an MCAP recording in log-time order, optionally only of ``topics``.
+    """Messages of an MCAP recording (all its segments) in log-time order, optionally only of
+    ``topics``.
 
-    The file is checked now (missing, empty or not MCAP: :class:`RecordingError`); corruption
-    found while reading also raises :class:`RecordingError`. A file without a summary (the
-    writer was killed) is read linearly, with one warning.
+    Every file is checked now (missing, empty or not MCAP: :class:`RecordingError`);
+    corruption found while reading also raises :class:`RecordingError`. A file without a
+    summary (the writer was killed) is read linearly, with one warning.
     """
+    return (stored.message for stored in read_stored(path, topics))
+
+
+def read_stored(
+    path: str | os.PathLike[str], topics: Iterable[Topic | str] | None = None,
+    *, warn: bool = True,
+) -> Iterator[StoredMessage]:
+    """:func:`read_recording` with each message's publisher and sequence: the segments of
+    the recording merged in log-time order, a message stored twice yielded once."""
+    segments = recording_segments(path)
+    # an earlier segment is cut short by the crash its recorder was restarted after: no news
+    streams = [read_file(p, topics, warn=warn and p == segments[-1]) for p in segments]
+    return streams[0] if len(streams) == 1 else merge_segments(streams)
+
+
+def merge_segments(streams: Sequence[Iterable[StoredMessage]]) -> Iterator[StoredMessage]:
+    """The messages of several segments (each in log-time order) in log-time order, ties in
+    segment order, each message once (the first copy: :meth:`StoredMessage.key`)."""
+    seen: set[tuple] = set()
+    for s in heapq.merge(*streams, key=lambda s: s.message.log_time_ns):
+        key = s.key()
+        if key not in seen:
+            seen.add(key)
+            yield s
+
+
+def read_file(
+    path: str | os.PathLike[str], topics: Iterable[Topic | str] | None = None,
+    *, warn: bool = True,
+) -> Iterator[StoredMessage]:
+    """The messages of one file, segment or not (checked now, read when iterated)."""
+    path = Path(path)
     names = None if topics is None else {t.name if isinstance(t, Topic) else t for t in topics}
-    stream = _open_recording(Path(path))
+    stream = _open_recording(path)
     try:
-        header = _read_header(stream, Path(path))
+        header = _read_header(stream, path)
         footer = _footer(stream)
     except BaseException:
         stream.close()
         raise
-    return _iter_messages(Path(path), stream, header, footer, names)
+    return _iter_messages(path, stream, header, footer, names, warn)
 
 
 def read_metadata(path: str | os.PathLike[str]) -> dict[str, dict[str, str]]:
-    """Every metadata record of a recording by name (also of a truncated file)."""
+    """Every metadata record of a recording by name (also of a truncated file); of several
+    segments, the first segment's record of each name."""
+    found: dict[str, dict[str, str]] = {}
+    for segment in recording_segments(path):
+        for name, data in _file_metadata(segment).items():
+            found.setdefault(name, data)
+    return found
+
+
+def _file_metadata(path: Path) -> dict[str, dict[str, str]]:
     from mcap.records import Metadata
     from mcap.stream_reader import StreamReader
 
     found: dict[str, dict[str, str]] = {}
-    with _open_recording(Path(path)) as stream:
-        _read_header(stream, Path(path))
+    with _open_recording(path) as stream:
+        _read_header(stream, path)
         stream.seek(0)
         try:
             for record in StreamReader(stream, skip_magic=False).records:
@@ -410,7 +513,42 @@ def read_metadata(path: str | os.PathLike[str]) -> dict[str, dict[str, str]]:
 
 
 def recording_info(path: str | os.PathLike[str]) -> RecordingInfo:
-    """Size, duration, counts and per-topic facts of a recording (complete or truncated)."""
+    """Size, duration, counts and per-topic facts of a recording (complete or truncated);
+    of a recording in several segments, of all of them as one (messages counted once)."""
+    segments = recording_segments(path)
+    infos = [file_info(p) for p in segments]
+    if len(infos) == 1:
+        return infos[0]
+    counts: Counter[tuple[str, str]] = Counter()
+    start_ns = end_ns = None
+    total = 0
+    for stored in read_stored(path, warn=False):
+        m = stored.message
+        counts[(m.topic.name, m.topic.type)] += 1
+        start_ns = m.log_time_ns if start_ns is None else min(start_ns, m.log_time_ns)
+        end_ns = m.log_time_ns if end_ns is None else max(end_ns, m.log_time_ns)
+        total += 1
+    read = {(t.topic, t.type) for i in infos for t in i.topics}
+    return RecordingInfo(
+        path=Path(path),
+        size_bytes=sum(i.size_bytes for i in infos),
+        complete=all(i.complete for i in infos),
+        message_count=total,
+        start_ns=start_ns,
+        end_ns=end_ns,
+        profile=infos[0].profile,
+        library=infos[0].library,
+        chunk_count=sum(i.chunk_count for i in infos),
+        topics=[TopicInfo(name, type_, counts[(name, type_)], MESSAGE_ENCODING)
+                for name, type_ in sorted(read | set(counts))],
+        problem="; ".join(f"{i.path.name}: {i.problem}" for i in infos if not i.complete),
+        segments=infos,
+        duplicates=sum(i.message_count for i in infos) - total,
+    )
+
+
+def file_info(path: str | os.PathLike[str]) -> RecordingInfo:
+    """:func:`recording_info` of one file (segment or not)."""
     path = Path(path)
     with _open_recording(path) as stream:
         size = os.fstat(stream.fileno()).st_size
@@ -445,7 +583,7 @@ def rewrite_recording(
     damaged elsewhere than at its end raises :class:`RecordingError`.
     """
     src = Path(src)
-    metadata = read_metadata(src)
+    metadata = _file_metadata(src)
     with _open_recording(src) as stream:
         header = _read_header(stream, src)
         scan = _LinearScan(src, stream, os.fstat(stream.fileno()).st_size)
@@ -531,13 +669,20 @@ def _footer(stream: IO[bytes]) -> Footer | None:
     )
 
 
+def _stored(topic: Topic, channel: Channel, message: Message) -> StoredMessage:
+    return StoredMessage(RecordedMessage(topic, message.data, message.log_time,
+                                         message.publish_time),
+                         channel.metadata.get("publisher_gid", ""), message.sequence)
+
+
 def _iter_messages(
     path: Path,
     stream: IO[bytes],
     header: Header,
     footer: Footer | None,
     names: set[str] | None,
-) -> Iterator[RecordedMessage]:
+    warn: bool = True,
+) -> Iterator[StoredMessage]:
     with stream:
         if header.profile not in (PROFILE, ""):
             log.warning("%s: profile %r, not %r: reading it anyway", path, header.profile, PROFILE)
@@ -546,7 +691,7 @@ def _iter_messages(
             yield from _seeking_messages(path, stream, names, resolver)
             return
         scan = _LinearScan(path, stream, os.fstat(stream.fileno()).st_size)
-        if scan.problem:
+        if scan.problem and warn:
             log.warning(
                 "%s is incomplete (%s): reading the %d complete messages of %d chunks",
                 path,
@@ -562,12 +707,12 @@ def _iter_messages(
                 continue
             topic = resolver.topic(channel, scan.schemas.get(channel.schema_id))
             if topic is not None:
-                yield RecordedMessage(topic, message.data, message.log_time, message.publish_time)
+                yield _stored(topic, channel, message)
 
 
 def _seeking_messages(
     path: Path, stream: IO[bytes], names: set[str] | None, resolver: _TopicResolver
-) -> Iterator[RecordedMessage]:
+) -> Iterator[StoredMessage]:
     """Messages of a complete file, through mcap's indexed reader (exact log-time order)."""
     stream.seek(0)
     try:
@@ -577,7 +722,7 @@ def _seeking_messages(
         ):
             topic = resolver.topic(channel, schema_rec)
             if topic is not None:
-                yield RecordedMessage(topic, message.data, message.log_time, message.publish_time)
+                yield _stored(topic, channel, message)
     except RecordingError:
         raise
     except Exception as exc:  # mcap raises McapError, zstd, struct, KeyError... on bad data

@@ -10,17 +10,28 @@ Before answering, the recorder lets what it has received but not yet stored land
 ``SETTLE_S``), so a restarted service that subscribed before asking misses nothing: what
 reaches both its live subscription and the log is recognised by (topic, publisher, sequence,
 payload) and handled once (``services.bus.node_runner``).
+
+A recorder that is restarted after a crash (``eis up``'s Supervisor) continues the recording
+in a new segment and serves the log from every segment (:func:`entries_from_recording`), so a
+service restarted later rebuilds from the whole mission. What its first life had received but
+not yet stored (the chunk in progress, its queue), and what was published while no recorder
+ran, it gets from the publishers: every publisher keeps its last :func:`recovery_depth`
+samples (Zenoh's advanced publisher cache) and the restarted recorder's subscribers ask for
+them (advanced subscriber history); meanwhile a lockstep robot holds still
+(:class:`services.bus.node_runner.RecorderWatch`), so little is published.
 """
 
 from __future__ import annotations
 
+import bisect
 import hashlib
 import logging
+import os
 import struct
 import threading
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import zenoh
@@ -35,6 +46,21 @@ SETTLE_S = 1.0
 _FRAME = struct.Struct("<HIqq16s")  # name length, payload length, seq, source ts, gid
 _NONE = -1
 
+# Samples every publisher keeps for a restarted recorder (Zenoh's advanced publisher cache),
+# per type: what the recorder may lose on a kill -9 is its chunk in progress (at most
+# mcap_io.CHUNK_SPAN_NS = 1 s of log time, or 4 MiB: two images) and its queue, plus what is
+# sent before a lockstep robot notices and holds. Measured peaks of a lockstep paper_fig10
+# mission on 2 cores (per wall second): 113 scans, /tf, /odom and /clock, 6 images and depth
+# images, 11 maps, 5 commands (4 of them heartbeats), so each depth covers several seconds
+# at several times those rates; memory: 16 x 2.1 MB of images in robot_io.
+RECOVERY_DEPTH = 1024
+RECOVERY_DEPTH_BY_TYPE = {"sensor_msgs/msg/Image": 16, "nav_msgs/msg/OccupancyGrid": 64}
+
+
+def recovery_depth(topic: schema.Topic) -> int:
+    """How many of its last samples each publisher of ``topic`` keeps for the recorder."""
+    return max(RECOVERY_DEPTH_BY_TYPE.get(topic.type, RECOVERY_DEPTH), topic.qos.depth)
+
 
 @dataclass(frozen=True)
 class LogEntry:
@@ -45,6 +71,8 @@ class LogEntry:
     seq: int | None = None
     source_ts_ns: int | None = None
     gid: bytes | None = None
+    # where the recording puts it (the recorder's order); not sent to clients
+    log_time_ns: int = field(default=0, compare=False)
 
     def key(self) -> tuple:
         """What identifies this very message on a live subscription too."""
@@ -101,12 +129,52 @@ def batches(entries: list[LogEntry], limit: int = BATCH_BYTES) -> list[bytes]:
     return out
 
 
+def entries_from_recording(path: str | os.PathLike[str]) -> list[LogEntry]:
+    """Every message of the recording at ``path`` (all its segments, a file cut short by a
+    crash included) as log entries, in recording order: what a restarted recorder serves.
+
+    A segment that is not MCAP is left out and corruption found while reading ends the list
+    there, each one logged error: the log keeps what could be read.
+    """
+    from services.bus.mcap_io import RecordingError, merge_segments, read_file, recording_segments
+
+    streams = []
+    for segment in recording_segments(path):
+        try:
+            streams.append(read_file(segment, warn=False))
+        except RecordingError as exc:
+            log.error("left out of the log: %s", exc)
+    entries: list[LogEntry] = []
+    try:
+        for s in merge_segments(streams):
+            m = s.message
+            entries.append(LogEntry(m.topic.name, m.payload, s.sequence or None,
+                                    m.publish_time_ns, bytes.fromhex(s.publisher)
+                                    if _is_gid(s.publisher) else None, m.log_time_ns))
+    except RecordingError as exc:
+        log.error("the log of %s stops at message %d: %s", path, len(entries), exc)
+    return entries
+
+
+def _is_gid(text: str) -> bool:
+    try:
+        return len(bytes.fromhex(text)) == 16
+    except ValueError:
+        return False
+
+
 class LogServer:
-    """The recorder's side: keeps every stored message, answers restarted services."""
+    """The recorder's side: keeps every stored message, answers restarted services.
+
+    ``entries`` are those of earlier segments (a restarted recorder); an entry whose log time
+    is before the last one's (a sample recovered from a publisher's cache, stored at its
+    publish time) is put in log-time order.
+    """
 
     def __init__(self, session: zenoh.Session, domain_id: int,
-                 settled: Callable[[], bool] = lambda: True) -> None:
-        self._entries: list[LogEntry] = []
+                 settled: Callable[[], bool] = lambda: True,
+                 entries: Iterable[LogEntry] = ()) -> None:
+        self._entries: list[LogEntry] = list(entries)
         self._lock = threading.Lock()
         self._settled = settled
         self._prefix = f"{LOG_PREFIX}/{domain_id}"
@@ -116,7 +184,14 @@ class LogServer:
     def append(self, entry: LogEntry) -> None:
         """A message the recording now holds."""
         with self._lock:
-            self._entries.append(entry)
+            if self._entries and entry.log_time_ns < self._entries[-1].log_time_ns:
+                bisect.insort_right(self._entries, entry, key=lambda e: e.log_time_ns)
+            else:
+                self._entries.append(entry)
+
+    def __len__(self) -> int:
+        with self._lock:
+            return len(self._entries)
 
     def _on_query(self, query: Any) -> None:
         key = str(query.key_expr)

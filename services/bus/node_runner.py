@@ -18,11 +18,13 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+import zenoh
+
 from services.bus import codec, mission_log, schema
 from services.bus.cli_args import bus_config
 from services.bus.lifecycle import setup_logging, stop_on_signals
 from services.bus.schema import Topic
-from services.bus.zenoh_bus import Bus, BusConfig, Inbox, Meta, Received
+from services.bus.zenoh_bus import ALIVE_PREFIX, Bus, BusConfig, Inbox, Meta, Received
 
 log = logging.getLogger(__name__)
 
@@ -226,6 +228,47 @@ def recover(handler: Handler, bus: Bus, out: _Outbox) -> set[tuple] | None:
              "again and not re-sent, %d still to come)", handler.name, len(entries),
              time.monotonic() - t0, already - sum(out.skip.values()), sum(out.skip.values()))
     return seen
+
+
+class RecorderWatch:
+    """Whether the mission's recorder is up, from its liveliness token (``eis/@alive/<domain>/
+    recorder``): a lockstep robot holds still while a recorder it has seen is down (killed,
+    being restarted by ``eis up``), so the mission's log misses nothing
+    (``services.bus.mission_log``). A stack that never had a recorder is never held."""
+
+    def __init__(self, bus: Bus) -> None:
+        self.seen = False
+        self._up = threading.Event()
+        key = f"{ALIVE_PREFIX}/{bus.config.domain_id}/{schema.RECORDER}"
+        self._sub = bus.session.liveliness().declare_subscriber(key, self._on_token,
+                                                                history=True)
+
+    def _on_token(self, sample: Any) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            self.seen = True
+            self._up.set()
+        else:
+            self._up.clear()
+
+    def down(self) -> bool:
+        """A recorder was up and is not now."""
+        return self.seen and not self._up.is_set()
+
+    def wait(self, timeout_s: float, stop: threading.Event) -> bool:
+        """Wait until the recorder is back (True), ``stop`` is set or ``timeout_s`` passed;
+        after a timeout it is no longer waited for until it is seen again."""
+        deadline = time.monotonic() + timeout_s
+        while not self._up.wait(0.05):
+            if stop.is_set():
+                return False
+            if time.monotonic() > deadline:
+                self.seen = False
+                return False
+        return True
+
+    def close(self) -> None:
+        """Undeclare the liveliness subscriber."""
+        self._sub.undeclare()
 
 
 def is_behaviour(topic: Topic, payload: bytes) -> bool:

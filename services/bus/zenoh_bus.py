@@ -10,6 +10,9 @@ and each subscription, and a publisher's GID is derived from its token as rmw_ze
 TRANSIENT_LOCAL topics use Zenoh's advanced publisher (a cache of the last ``depth`` samples,
 publisher detection, sporadic heartbeats) and advanced subscriber (history of late-detected
 publishers, recovery), with rmw_zenoh's settings, so a late joiner gets the last map at once.
+Every other publisher is an advanced publisher too, with a cache of its last samples
+(``mission_log.recovery_depth``) and no detection token nor heartbeat: a recorder restarted
+after a crash asks for them (``subscribe(..., history=N)``) and loses nothing it missed.
 
 Subscribers match ``<domain>/<topic>/**`` and accept any type hash of the expected type name
 (Humble and Jazzy hashes differ); a sample of another type name, one that does not decode, or
@@ -42,6 +45,7 @@ import zenoh
 import zenoh.ext
 
 from services.bus import codec
+from services.bus.mission_log import recovery_depth
 from services.bus.ros_graph import (
     PUBLISHER,
     SUBSCRIPTION,
@@ -208,6 +212,10 @@ class Publisher:
     (release/jazzy/rmw_zenoh_cpp src/detail/rmw_publisher_data.cpp:118-132): a cache of the
     last ``depth`` samples, publisher detection (a liveliness token under ``@adv/pub``) and,
     when reliable, a sporadic heartbeat every 0.5 s for the subscribers' miss recovery.
+    Any other topic gets an advanced publisher whose cache keeps the last
+    ``mission_log.recovery_depth`` samples for a restarted recorder (sequence numbers, no
+    token, no heartbeat), and a plain publisher on the same key that only tells whether
+    someone listens (an advanced publisher has no matching status).
     """
 
     def __init__(self, session: zenoh.Session, topic: Topic, key: str, gid: bytes) -> None:
@@ -226,14 +234,16 @@ class Publisher:
             "express": topic.qos.express,
         }
         self._advanced = topic.qos.transient_local
+        self._matching: Any = None
         if self._advanced:
             miss = (zenoh.ext.MissDetectionConfig(heartbeat=None, sporadic_heartbeat=HEARTBEAT_S)
-                    if topic.qos.reliable else None)
-            self._pub: Any = zenoh.ext.declare_advanced_publisher(
-                session, key, cache=zenoh.ext.CacheConfig(topic.qos.depth),
-                sample_miss_detection=miss, publisher_detection=True, **options)
-        else:
-            self._pub = session.declare_publisher(key, **options)
+                    if topic.qos.reliable else zenoh.ext.MissDetectionConfig())
+        else:  # sequence numbers only: a cache without them needs the session's timestamps
+            miss = zenoh.ext.MissDetectionConfig()
+            self._matching = session.declare_publisher(key, **options)
+        self._pub: Any = zenoh.ext.declare_advanced_publisher(
+            session, key, cache=zenoh.ext.CacheConfig(recovery_depth(topic)),
+            sample_miss_detection=miss, publisher_detection=self._advanced, **options)
 
     def publish(self, msg: Any, source_ts_ns: int | None = None) -> bytes:
         """Encode and send ``msg``; returns the CDR payload that was sent.
@@ -252,7 +262,7 @@ class Publisher:
 
         An advanced publisher has no matching status; its cache serves whoever joins later.
         """
-        return True if self._advanced else bool(self._pub.matching_status.matching)
+        return True if self._advanced else bool(self._matching.matching_status.matching)
 
     def publish_raw(self, payload: bytes, source_ts_ns: int) -> None:
         """Send an already encoded payload (replay)."""
@@ -264,6 +274,8 @@ class Publisher:
     def undeclare(self) -> None:
         """Undeclare the Zenoh publisher (and the advanced one's cache and token)."""
         self._pub.undeclare()
+        if self._matching is not None:
+            self._matching.undeclare()
 
 
 class Bus:
@@ -330,13 +342,16 @@ class Bus:
         return self.publisher(topic).publish(msg, source_ts_ns)
 
     def subscribe(
-        self, topic: Topic, callback: Callable[[Received], None], *, raw: bool = False
+        self, topic: Topic, callback: Callable[[Received], None], *, raw: bool = False,
+        history: int = 0,
     ) -> None:
         """Call ``callback`` with each valid message of ``topic`` (in Zenoh's thread).
 
         With ``raw``, the message is not decoded (``Received.msg`` is None) but the type
-        name is still checked; the recorder uses this. The subscription's graph token follows
-        the subscriber, as rmw_zenoh (rmw_subscription_data.cpp:239-261).
+        name is still checked; the recorder uses this. With ``history``, the publishers'
+        caches are first asked for up to that many samples each (a restarted recorder gets
+        what it missed). The subscription's graph token follows the subscriber, as rmw_zenoh
+        (rmw_subscription_data.cpp:239-261).
         """
         prefix = f"{self.config.domain_id}/{topic.key_name}/"
         expected_type = codec.dds_type_name(topic.type)
@@ -350,23 +365,30 @@ class Bus:
             if received is not None:
                 callback(received)
 
-        self._subscribers.append(self._declare_subscriber(topic, f"{prefix}**", on_sample))
+        self._subscribers.append(self._declare_subscriber(topic, f"{prefix}**", on_sample,
+                                                          history))
         entity = self._endpoint(SUBSCRIPTION, topic)
         if entity is not None:
             self._declare_token(entity)
 
     def _declare_subscriber(
-        self, topic: Topic, key: str, on_sample: Callable[[zenoh.Sample], None]
+        self, topic: Topic, key: str, on_sample: Callable[[zenoh.Sample], None],
+        history_samples: int = 0,
     ) -> Any:
         """A plain subscriber, or for a TRANSIENT_LOCAL topic Zenoh's advanced subscriber as
         rmw_zenoh declares it (release/jazzy/rmw_zenoh_cpp src/detail/
         rmw_subscription_data.cpp:192-208): subscriber detection, the history of every
         publisher it detects (late joiners get the cached samples), heartbeat recovery when
-        reliable."""
+        reliable. With ``history_samples``, an advanced subscriber that first asks every
+        publisher's cache for that many samples."""
         if not topic.qos.transient_local:
-            return self._session.declare_subscriber(key, on_sample)
+            if history_samples <= 0:
+                return self._session.declare_subscriber(key, on_sample)
+            return zenoh.ext.declare_advanced_subscriber(
+                self._session, key, on_sample,
+                history=zenoh.ext.HistoryConfig(max_samples=history_samples))
         history = zenoh.ext.HistoryConfig(detect_late_publishers=True,
-                                          max_samples=topic.qos.depth)
+                                          max_samples=max(topic.qos.depth, history_samples))
         recovery = (zenoh.ext.RecoveryConfig(periodic_queries=None, heartbeat=True)
                     if topic.qos.reliable else None)
         return zenoh.ext.declare_advanced_subscriber(

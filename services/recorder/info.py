@@ -1,12 +1,16 @@
 """``eis info FILE``: what an MCAP recording holds, laid out like ``ros2 bag info``.
 
-Inputs: one MCAP file (complete, or truncated by a killed recorder: then it says so and counts
-the complete messages). Output: text on stdout; exit 1 with a one-line error for a file that
-is missing or not a recording.
+Inputs: one MCAP recording (complete, or truncated by a killed recorder: then it says so and
+counts the complete messages). A recording that a restarted recorder continued in segments
+(``recording.mcap``, ``recording.1.mcap``, ...) is described as one: every file listed, each
+message counted once (``mcap_io.recording_segments``); naming a segment (``recording.1.mcap``)
+describes that file alone. Output: text on stdout; exit 1 with a one-line error for a file
+that is missing or not a recording.
 
 ``eis info --repair FILE`` turns a file cut short by a crash (no footer, a truncated chunk)
 into a complete one (every complete message, the channels and metadata kept) that rosbags,
-Foxglove and ``ros2 bag`` open; the original bytes are kept as ``FILE.truncated``.
+Foxglove and ``ros2 bag`` open; the original bytes are kept as ``FILE.truncated``. Of a
+recording in segments, each segment cut short is repaired.
 """
 
 from __future__ import annotations
@@ -18,7 +22,14 @@ import sys
 from pathlib import Path
 
 from services.bus.lifecycle import setup_logging
-from services.bus.mcap_io import RecordingError, RecordingInfo, recording_info, rewrite_recording
+from services.bus.mcap_io import (
+    RecordingError,
+    RecordingInfo,
+    file_info,
+    recording_info,
+    recording_segments,
+    rewrite_recording,
+)
 
 log = logging.getLogger("info")
 
@@ -51,8 +62,13 @@ def format_info(info: RecordingInfo) -> str:
         return f"{label + ':':<{LABEL_WIDTH}}{value}"
 
     status = "complete" if info.complete else f"INCOMPLETE: {info.problem}"
-    lines = [
-        line("Files", info.path),
+    files = [seg.path for seg in info.segments] or [info.path]
+    lines = [line("Files", files[0]), *(f"{'':<{LABEL_WIDTH}}{f}" for f in files[1:])]
+    if info.segments:
+        dup = f", {info.duplicates} messages stored twice counted once" if info.duplicates else ""
+        lines.append(line("Segments", f"{len(info.segments)} (a restarted recorder continued "
+                                      f"the recording{dup})"))
+    lines += [
         line("Bag size", human_size(info.size_bytes)),
         line("Storage id", "mcap"),
         line("Profile", info.profile or "-"),
@@ -78,8 +94,13 @@ def format_info(info: RecordingInfo) -> str:
 
 
 def repair(path: Path) -> str:
-    """Repair ``path`` in place (see the module docstring); returns what was done."""
-    info = recording_info(path)
+    """Repair ``path`` (each of its segments) in place (see the module docstring); returns
+    what was done."""
+    return "\n".join(_repair_file(segment) for segment in recording_segments(path))
+
+
+def _repair_file(path: Path) -> str:
+    info = file_info(path)
     if info.complete:
         return f"{path}: complete, nothing to repair"
     fixed = path.with_name(path.name + ".repairing")

@@ -15,7 +15,17 @@ no authenticated sender (``Sample.source_info`` is empty unless the publisher se
 
 Every stored message is also kept in memory and served to a restarted service
 (:mod:`services.bus.mission_log`). Zenoh callbacks only put samples on a queue; one writer
-thread owns the file. The node declares
+thread owns the file.
+
+A recorder restarted after a crash (``--continue``, or ``EIS_RECOVER=1`` as ``eis up``'s
+Supervisor starts it) never overwrites what was recorded: it continues in the next segment
+file (``NAME.1.mcap``, ``NAME.2.mcap``, ... beside ``NAME.mcap``; ``mcap_io.next_segment_path``)
+and serves the log from every segment. Its subscribers first ask each publisher's cache for
+its last samples (``mission_log.recovery_depth``): a sample it finds already stored in an
+earlier segment is skipped (:class:`Continuation`), one published before it subscribed (and
+at most :data:`RECOVERED_MAX_AGE_S` before) is stored at its publish time, where the lost
+life would have put it, and a gap in a publisher's sequence numbers (what no cache still
+held) is counted and logged as lost. The node declares
 its liveliness token (``recorder``) once every subscriber is declared, so a launcher that waits
 for it loses no message. SIGINT/SIGTERM stop it: the queue is drained (for at most
 :data:`DRAIN_S`), the file finalised with its summary, and a one-line summary logged.
@@ -24,15 +34,17 @@ for it loses no message. SIGINT/SIGTERM stop it: the queue is drained (for at mo
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime as dt
 import json
 import logging
+import os
 import queue
 import sys
 import threading
 import time
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,9 +52,14 @@ from services.bus import codec, schema
 from services.bus.cli_args import add_bus_args, bus_config
 from services.bus.lifecycle import setup_logging, stop_on_signals
 from services.bus.limits import max_payload_bytes
-from services.bus.mcap_io import CHUNK_SPAN_NS, McapRecordingWriter
-from services.bus.mission_log import LogEntry, LogServer
-from services.bus.node_runner import Rejections
+from services.bus.mcap_io import (
+    CHUNK_SPAN_NS,
+    McapRecordingWriter,
+    next_segment_path,
+    recording_segments,
+)
+from services.bus.mission_log import LogEntry, LogServer, entries_from_recording, recovery_depth
+from services.bus.node_runner import RECOVER_ENV, Rejections
 from services.bus.schema import Topic
 from services.bus.zenoh_bus import Bus, Received
 
@@ -53,6 +70,9 @@ DRAIN_S = 1.0  # at a stop, time allowed to write what is queued (exit within 2 
 MAX_BACKLOG_BYTES = 512 * 1024 * 1024  # queued payloads beyond this are dropped and counted
 POLL_S = 0.1  # writer thread wake-up, to close chunks that have waited CHUNK_SPAN_NS
 MAX_PUBLISHERS_PER_TOPIC = 16  # channels per topic; messages of further publishers are refused
+# a sample published at most this long before the recorder subscribed came from a cache
+RECOVERED_MAX_AGE_S = 120.0
+_SEQ_MOD = 2**32  # MCAP stores sequence numbers in 32 bits
 
 
 _EMPTY = object()  # the queue had nothing within POLL_S
@@ -68,6 +88,44 @@ class Sample:
     source_ts_ns: int | None
     seq: int | None
     publisher: str = ""  # hex GID from the attachment ("" without one)
+
+
+class Continuation:
+    """What a restarted recorder knows of the recording's earlier segments (pure).
+
+    The identity of each stored message, so a copy that a publisher's cache sends again is
+    not stored twice; and each publisher's last sequence number, so messages that no cache
+    still held when the recorder came back (a gap before a publisher's next sample) are
+    counted in ``lost`` and logged, never silently missing.
+    """
+
+    def __init__(self, stored: Iterable[LogEntry]) -> None:
+        self.seen: set[tuple] = set()
+        self.last_seq: dict[tuple[str, bytes], int] = {}
+        self.duplicates = 0
+        self.lost: Counter[str] = Counter()
+        for entry in stored:
+            self.seen.add(entry.key())
+            if entry.gid and entry.seq:
+                pub = (entry.topic, entry.gid)
+                self.last_seq[pub] = max(self.last_seq.get(pub, 0), entry.seq)
+
+    def is_new(self, entry: LogEntry) -> bool:
+        """Whether ``entry`` is not stored yet (a duplicate is counted); the first new sample
+        of a publisher known from the earlier segments tells how many it sent in between."""
+        entry = dataclasses.replace(entry, seq=None if entry.seq is None
+                                    else entry.seq % _SEQ_MOD)
+        if entry.key() in self.seen:
+            self.duplicates += 1
+            return False
+        if entry.gid and entry.seq:
+            last = self.last_seq.pop((entry.topic, entry.gid), None)
+            if last is not None and entry.seq > last + 1:
+                self.lost[entry.topic] += entry.seq - last - 1
+                log.error("%d messages on %s were sent while no recorder stored them and no "
+                          "publisher cache held them any more: lost (sequence %d after %d)",
+                          entry.seq - last - 1, entry.topic, entry.seq, last)
+        return True
 
 
 class Recorder:
@@ -88,6 +146,9 @@ class Recorder:
         self.discarded_at_stop = 0
         self._thread = threading.Thread(target=self._run, name="mcap-writer")
         self.log: LogServer | None = None  # serves what is stored to restarted services
+        self.continuation: Continuation | None = None  # a restarted recorder's earlier segments
+        self.subscribed_at_ns = 0  # wall clock when the subscriptions were declared
+        self.recovered: Counter[str] = Counter()  # stored from publishers' caches
 
     def settled(self) -> bool:
         """Nothing received is waiting to be stored."""
@@ -196,19 +257,26 @@ class Recorder:
             publish_ns = sample.receive_ns
         if not self._genuine(sample):
             return
+        log_ns = sample.receive_ns
+        recovered = 0 < self.subscribed_at_ns - publish_ns <= RECOVERED_MAX_AGE_S * 1e9
+        if recovered:
+            log_ns = publish_ns  # where the recorder that missed it would have stored it
+        entry = LogEntry(sample.topic.name, sample.payload, sample.seq, sample.source_ts_ns,
+                         bytes.fromhex(sample.publisher) if sample.publisher else None, log_ns)
+        if self.continuation is not None and not self.continuation.is_new(entry):
+            return
         try:
-            self.writer.write(sample.topic, sample.payload, sample.receive_ns, publish_ns,
+            self.writer.write(sample.topic, sample.payload, log_ns, publish_ns,
                               sample.seq or 0, sample.publisher)
         except ValueError as exc:  # a bad sample: count it, keep recording
             if not self.dropped[sample.topic.name]:
                 log.error("dropped a message on %s: %s", sample.topic.name, exc)
             self._count_drop(sample.topic.name)
             return
+        if recovered:
+            self.recovered[sample.topic.name] += 1
         if self.log is not None:
-            self.log.append(LogEntry(sample.topic.name, sample.payload, sample.seq,
-                                     sample.source_ts_ns,
-                                     bytes.fromhex(sample.publisher) if sample.publisher
-                                     else None))
+            self.log.append(entry)
 
 
 def default_output(now: dt.datetime) -> Path:
@@ -238,6 +306,11 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     )
     parser.add_argument(
         "--topics", nargs="+", default=None, metavar="TOPIC", help="record only these topics"
+    )
+    parser.add_argument(
+        "--continue", dest="resume", action="store_true",
+        help="a restarted recorder: continue the recording at --output in its next segment "
+             f"(NAME.1.mcap, ...) and serve the log from every segment ({RECOVER_ENV}=1 too)",
     )
     parser.add_argument(
         "--metadata", action="append", default=[], metavar="NAME=JSON",
@@ -278,7 +351,12 @@ def main(argv: list[str]) -> int:
         log.error("%s", exc)
         return 2
     now = dt.datetime.now(dt.UTC)
-    output: Path = args.output or default_output(now)
+    base: Path = args.output or default_output(now)
+    started = time.monotonic()
+    resume = args.resume or os.environ.get(RECOVER_ENV) == "1"
+    output = next_segment_path(base) if resume else base
+    earlier = [p for p in recording_segments(base) if p.exists()] if output != base else []
+    entries = load_earlier(base, earlier)
     try:
         if output.exists():  # e.g. a restarted container: keep what the last run recorded
             kept = output.with_name(f"{output.stem}.{now:%Y%m%dT%H%M%SZ}{output.suffix}")
@@ -287,12 +365,16 @@ def main(argv: list[str]) -> int:
         writer = McapRecordingWriter(output)
         for name, data in metadata.items():
             writer.add_metadata(name, data)
+        if earlier:
+            writer.add_metadata("eis.segment", {"index": str(len(earlier)),
+                                                "continues": json.dumps([p.name for p in earlier])})
     except OSError as exc:
         log.error("cannot write %s: %s", output, exc)
         return 1
     recorder = Recorder(writer)
+    if earlier:
+        recorder.continuation = Continuation(entries)
     recorder.start()
-    started = time.monotonic()
     try:
         bus = Bus(bus_config(args), NODE_NAME)
     except Exception as exc:  # a bad endpoint or config file: say so, no traceback
@@ -301,11 +383,18 @@ def main(argv: list[str]) -> int:
         return 1
     try:
         with bus:
-            for topic in topics:
-                bus.subscribe(topic, recorder.on_message, raw=True)
-            recorder.log = LogServer(bus.session, bus.config.domain_id, recorder.settled)
+            recorder.log = LogServer(bus.session, bus.config.domain_id, recorder.settled,
+                                     entries)
+            recorder.subscribed_at_ns = time.time_ns()
+            for topic in topics:  # each first asks the publishers' caches for what it missed
+                bus.subscribe(topic, recorder.on_message, raw=True, history=recovery_depth(topic))
             bus.declare_alive()  # only now: a launcher waiting for us loses nothing
-            log.info("recording %d topics to %s", len(topics), output)
+            if earlier:
+                log.info("recorder recovered from %d logged messages of %d earlier segment(s) "
+                         "in %.2f s: continuing the recording in %s", len(entries), len(earlier),
+                         time.monotonic() - started, output)
+            else:
+                log.info("recording %d topics to %s", len(topics), output)
             while not stop.wait(0.2) and not recorder.failed.is_set():
                 pass
     finally:
@@ -324,7 +413,27 @@ def main(argv: list[str]) -> int:
     )
     if recorder.rejected.counts:
         log.warning("rejected (not stored): %s", dict(recorder.rejected.counts))
+    if recorder.recovered:
+        log.info("recovered from publishers' caches: %s", dict(recorder.recovered))
+    cont = recorder.continuation
+    if cont is not None and (cont.duplicates or cont.lost):
+        log.log(logging.ERROR if cont.lost else logging.INFO,
+                "earlier segments: %d cached copies skipped; lost while down: %s",
+                cont.duplicates, dict(cont.lost) or "none")
     return 1 if recorder.failed.is_set() else 0
+
+
+def load_earlier(base: Path, earlier: list[Path]) -> list[LogEntry]:
+    """The log entries of the earlier segments of ``base`` (none if there are none); what
+    cannot be read is logged (``entries_from_recording``), never a crash."""
+    if not earlier:
+        return []
+    try:
+        return entries_from_recording(base)
+    except OSError as exc:
+        log.error("cannot read the earlier segments of %s (%s): the log starts afresh", base,
+                  exc)
+        return []
 
 
 if __name__ == "__main__":

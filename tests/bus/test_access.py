@@ -84,9 +84,11 @@ def test_each_identity_may_put_its_topics_and_read_its_inputs_only(identity: str
     rules = _rules_of(acl, identity)
     assert all(r["permission"] == "allow" for r in rules)
     owned, read = schema.owned_by(identity), schema.read_by(identity)
-    # TRANSIENT_LOCAL: the owner's cache and heartbeats, the readers' history and recovery
-    cache = {access.cache_keys(t, 3) for t in owned if t.qos.transient_local}
-    history = {access.advanced_keys(t, 3) for t in read if t.qos.transient_local}
+    # every owner's recovery cache (and TRANSIENT_LOCAL heartbeats); the readers' history and
+    # recovery of TRANSIENT_LOCAL topics, and the recorder's history of every topic
+    cache = {access.cache_keys(t, 3) for t in owned}
+    history = {access.advanced_keys(t, 3) for t in read
+               if t.qos.transient_local or identity == schema.RECORDER}
     assert _keys(rules, "put", "ingress") == {access.put_key(t, 3) for t in owned} | cache
     assert _keys(rules, "declare_subscriber", "ingress") == (
         {f"3/{t.key_name}/**" for t in read} | history)
