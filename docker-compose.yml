@@ -2,8 +2,12 @@
 # same `eis service NAME` command as `eis up` does locally (the list is
 # services.bus.schema.SERVICES; tests/test_compose.py checks they agree).
 #   eis access secrets                   # once: deploy/secrets/ (random passwords, git-ignored)
-#   docker compose --profile sim up      # with the PyBullet robot
-#   docker compose --profile real up     # with a real robot's ROS 2 drivers (rmw_zenoh)
+#   docker compose --profile sim up      # with the PyBullet robot (EIS_SCENARIO names its
+#                                        # world; EIS_MISSION what the services are told,
+#                                        # default: paper_fig10 for both)
+#   EIS_MISSION=/app/mission/mission.toml docker compose --profile real up
+#                                        # with a real robot's ROS 2 drivers (rmw_zenoh), on your
+#                                        # mission file in deploy/mission/ (README: On your robot)
 #   eis estop on --auth deploy/secrets --connect tcp/127.0.0.1:7447   # the operator, from the host
 # zenohd requires a password of every session and enforces the access control generated from
 # the topic table (deploy/zenohd.json5 = `eis access config -o deploy/zenohd.json5`; a test
@@ -18,6 +22,9 @@ x-eis: &eis
   depends_on: [zenohd]
   volumes:
     - recordings:/app/recordings
+    # the mission (what the robot is told): deploy/mission/mission.toml, its catalog photos
+    # and appearance model (`eis mission check` it on the host first)
+    - ./deploy/mission:/app/mission:ro
 
 services:
   zenohd:
@@ -58,8 +65,7 @@ services:
     profiles: [real]
     labels: { eis.service: robot_io }
     command: ["service", "robot_io", "--connect", "tcp/zenohd:7447",
-              "--backend", "ros2", "--scenario", "${EIS_SCENARIO:-paper_fig10}",
-              "--clock", "realtime"]
+              "--backend", "ros2", "--clock", "realtime"]
     # the robot's ROS 2 drivers (services/robot_io/ros2_config.py ENV_DOC lists every
     # variable): rmw_zenoh on ROS_DOMAIN_ID=1 (our contract stays on domain 0; same names
     # such as /scan would mix otherwise), or EIS_ROS2_NAMESPACE, or EIS_ROS2_KEY_FORMAT=bridge.
@@ -95,7 +101,7 @@ services:
       EIS_ZENOH_PASSWORD_FILE: /run/secrets/mapper_password
     secrets: [mapper_password]
     command: ["service", "mapper", "--connect", "tcp/zenohd:7447",
-              "--scenario", "${EIS_SCENARIO:-paper_fig10}"]
+              "--mission", "${EIS_MISSION:-paper_fig10}"]
 
   perception:
     <<: *eis
@@ -106,7 +112,7 @@ services:
       EIS_ZENOH_PASSWORD_FILE: /run/secrets/perception_password
     secrets: [perception_password]
     command: ["service", "perception", "--connect", "tcp/zenohd:7447",
-              "--scenario", "${EIS_SCENARIO:-paper_fig10}"]
+              "--mission", "${EIS_MISSION:-paper_fig10}"]
 
   planner:
     <<: *eis
@@ -117,7 +123,7 @@ services:
       EIS_ZENOH_PASSWORD_FILE: /run/secrets/planner_password
     secrets: [planner_password]
     command: ["service", "planner", "--connect", "tcp/zenohd:7447",
-              "--scenario", "${EIS_SCENARIO:-paper_fig10}", "--loss", "${EIS_LOSS:-none}",
+              "--mission", "${EIS_MISSION:-paper_fig10}", "--loss", "${EIS_LOSS:-none}",
               "--clock", "realtime"]
 
   # the live view (eis up --view): the stack in the Foxglove app, subscribe-only identity
@@ -134,7 +140,7 @@ services:
     secrets: [viewer_password]
     ports: ["127.0.0.1:8765:8765"]
     command: ["service", "viewer", "--connect", "tcp/zenohd:7447", "--host", "0.0.0.0",
-              "--port", "8765", "--scenario", "${EIS_SCENARIO:-paper_fig10}",
+              "--port", "8765", "--mission", "${EIS_MISSION:-paper_fig10}",
               "--loss", "${EIS_LOSS:-none}"]
 
 volumes:

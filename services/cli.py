@@ -6,8 +6,11 @@ when their subcommand runs, so ``eis info`` does not pay for PyBullet or OpenCV.
 
 from __future__ import annotations
 
+import atexit
 import importlib
+import os
 import sys
+from pathlib import Path
 
 from services.bus.ros_graph import DistroError
 from services.bus.schema import OPTIONAL_SERVICES, SERVICES
@@ -23,6 +26,8 @@ COMMANDS: dict[str, str] = {
     "plan": "services.planner.offline",
     "calibrate": "services.perception.calibrate",
     "scenario": "services.scenario_cli",
+    "mission": "services.mission.cli",
+    "catalog": "services.mission.catalog",
     "bench": "services.bench.main",
     "estop": "services.launch.estop",
     "access": "services.launch.credentials",
@@ -43,8 +48,10 @@ commands:
   info        print what an MCAP recording holds
   replay      feed a recording to a service and diff its outputs, or play it onto the bus
   plan        offline order planning on a scenario's known state (paper Table II)
-  calibrate   build the perception appearance models from the simulator
+  calibrate   build a mission's appearance model by rendering its catalog in the simulator
   scenario    write a generated room as a scenario file, list or show scenarios
+  mission     check a mission file (what the robot is told) and print a summary
+  catalog     add reference photos of an object class to a mission's catalog
   bench       run many rooms against the oracle and greedy baselines (eis bench rooms)
   estop       set or release the robot's e-stop as the operator (eis estop on|off)
   access      the bus's credentials and the hub's access control (eis access secrets|config)
@@ -52,6 +59,26 @@ commands:
 
 'eis COMMAND --help' explains each one.
 """
+
+
+#: A directory: every ``eis`` process writes the names of the modules it had loaded when it
+#: ended to ``DIR/<command>.<pid>.modules`` (tests check that no service loads ``sim``).
+MODULES_REPORT_ENV = "EIS_MODULES_REPORT"
+
+
+def _report_modules_at_exit(args: list[str]) -> None:
+    """With ``EIS_MODULES_REPORT`` set: at exit, write ``sorted(sys.modules)`` there."""
+    directory = os.environ.get(MODULES_REPORT_ENV)
+    if not directory:
+        return
+    name = "-".join(args[:2]) if args[:1] == ["service"] else (args[0] if args else "eis")
+    path = Path(directory) / f"{name}.{os.getpid()}.modules"
+
+    def write() -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text("\n".join(sorted(sys.modules)) + "\n")
+
+    atexit.register(write)
 
 
 def _run(module_name: str, argv: list[str]) -> int:
@@ -81,6 +108,7 @@ def main(argv: list[str] | None = None) -> int:
     """Dispatch ``eis COMMAND ...``."""
     die_with_parent()  # a child of `eis up` dies with it (a no-op otherwise)
     args = list(sys.argv[1:] if argv is None else argv)
+    _report_modules_at_exit(args)
     if not args or args[0] in ("-h", "--help", "help"):
         print(USAGE)
         return 0

@@ -2,7 +2,8 @@
 
 - ``eis scenario random --seed N [--objects K] [--distractors D] [--partitions P]
   [--size WxH] -o FILE.toml``: :func:`sim.random_room.generate_room` written with
-  :func:`sim.scenario_io.write_scenario`; prints one line naming the file.
+  :func:`sim.scenario_io.write_scenario` (the world to FILE.toml, its mission to
+  ``missions/FILE.toml`` beside it); prints one line naming the files.
 - ``eis scenario list``: the scenarios in ``sim/scenarios/`` with their descriptions.
 - ``eis scenario show NAME|FILE``: validates and prints a human-readable summary.
 
@@ -96,7 +97,7 @@ def main(argv: list[str]) -> int:
 
 def _random(args: argparse.Namespace) -> int:
     from sim.random_room import generate_room
-    from sim.scenario_io import write_scenario
+    from sim.scenario_io import mission_path_for, write_scenario
 
     s = generate_room(args.seed, n_objects=args.objects, n_distractors=args.distractors,
                       n_partitions=args.partitions, size_m=args.size, name=args.name)
@@ -106,7 +107,7 @@ def _random(args: argparse.Namespace) -> int:
               "(see\nsim/scenarios/README.md, 'Generated rooms'); k_area from this room's prior "
               "and area.")
     path = write_scenario(s, args.output, header=header)
-    print(f"wrote {path}: {s.name}, {s.description}")
+    print(f"wrote {path} (mission {mission_path_for(path)}): {s.name}, {s.description}")
     return 0
 
 
@@ -159,8 +160,8 @@ def describe(s: Scenario) -> list[str]:
                  f"radius {r.radius_m:g} m")
     lines.append(f"  planner: t_verify {p.t_verify_s:g} s, t_map {p.t_map_s:g} s, k_area "
                  f"{p.k_area:g}, k_limit {p.k_limit:g}, t_limit {p.t_limit_s:g} s, range "
-                 f"{p.max_recognisable_range_m:g} m, inliers {p.inlier_threshold}"
-                 + (f", extra {dict(p.extra)}" if p.extra else ""))
+                 f"{p.max_recognisable_range_m:g} m, inliers {p.inlier_threshold}")
+    lines.append(f"  mission: {s.mission.source or '(inline)'}")
     if s.known is not None:
         lines.append(f"  known: {len(s.known.candidates)} candidate(s), "
                      f"{len(s.known.regions)} region(s)")

@@ -56,6 +56,9 @@ PAPER_CLASSES: dict[str, dict[str, Any]] = {
     "C": {"value": 10.0, "expected_number": 1.0, "size_m": [0.35, 0.35, 0.35]},
 }
 """Table I of the paper (values, expected numbers) with the simulator's box sizes."""
+PAPER_CATALOG_DIR = "catalog/paper"
+"""The paper catalog's images (``sim.textures.write_catalog``), relative to `sim/scenarios/`:
+every generated room's mission names them."""
 
 
 @dataclass(frozen=True)
@@ -275,6 +278,7 @@ def _draw(rng: np.random.Generator, name: str, seed: int, n_obj: int, n_dis: int
         distractors.append({"id": f"d{colour}{k + 1}", "colour_of": colour,
                             "texture_seed": int(rng.integers(1, 1_000_000)), **box})
     prior = {c: {**v, "expected_number": float(labels.count(c))} for c, v in classes.items()}
+    catalog = {c: {"faces": f"{PAPER_CATALOG_DIR}/{c}", **v} for c, v in prior.items()}
     boxes = objects + distractors
     n_floor = sum(o["z_m"] == 0.0 for o in boxes)
     n_closet = sum(any(c[0] < o["position_m"][0] < c[2] and c[1] < o["position_m"][1] < c[3]
@@ -290,12 +294,16 @@ def _draw(rng: np.random.Generator, name: str, seed: int, n_obj: int, n_dis: int
                  "door": {"center_m": [0.0, door_y], "width_m": DOOR_WIDTH_M}},
         "walls": lay.walls, "furniture": furniture, "objects": objects,
         "distractors": distractors,
-        "robot": {"start_m": list(lay.start), "start_yaw_rad": 0.0, "goal_m": list(lay.start),
-                  "v_robot_m_s": HUMANOID.v_robot_m_s,
-                  "yaw_rate_rad_s": HUMANOID.yaw_rate_rad_s, "radius_m": HUMANOID.radius_m},
-        "sensors": {"camera": {"rate_walking_hz": CAMERA_WALKING_HZ}},
-        "prior": {"classes": prior},
-        "planner": _planner(prior, w * h),
+        "mission": {
+            "name": name,
+            "catalog": catalog,
+            "room": {"outline_m": [[0.0, 0.0], [w, 0.0], [w, h], [0.0, h]]},
+            "robot": {"start_m": list(lay.start), "start_yaw_rad": 0.0,
+                      "goal_m": list(lay.start), "v_robot_m_s": HUMANOID.v_robot_m_s,
+                      "yaw_rate_rad_s": HUMANOID.yaw_rate_rad_s, "radius_m": HUMANOID.radius_m},
+            "sensors": {"camera": {"rate_walking_hz": CAMERA_WALKING_HZ}},
+            "planner": _planner(prior, w * h),
+        },
     }
 
 

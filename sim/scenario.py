@@ -1,30 +1,66 @@
-"""Scenario files (`sim/scenarios/*.toml`) read into frozen, validated dataclasses.
+"""Scenario files (`sim/scenarios/*.toml`): a world the simulator builds + a mission file.
 
-The format is specified in `sim/scenarios/README.md`. :func:`load_scenario` accepts a bare
-name (resolved to `sim/scenarios/<name>.toml`) or a path, and raises :class:`ScenarioError`
-naming the offending key (e.g. ``objects[1].position_m``) on any bad input: missing keys,
-wrong types, NaN/inf, non-positive sizes, unknown classes, objects inside walls or floating
-in the air, a start pose that is not free. :func:`parse_scenario` does the same for a dict.
+The format is specified in `sim/scenarios/README.md`. A scenario's world (room, walls,
+furniture, target objects, distractors; `[known]` for offline planning) is the truth the
+simulator builds; its ``mission`` key names the mission file (`services/mission/README.md`)
+that tells the robot what it knows: catalog, room prior, robot, planner. Services read only
+the mission; the simulator textures the objects with the catalog's reference images.
+
+:func:`load_scenario` accepts a bare name (resolved to `sim/scenarios/<name>.toml`) or a path
+and raises :class:`ScenarioError` naming the offending key (``objects[1].position_m``,
+``mission.catalog.A.size_m[1]``) on any bad input: the schema (pydantic, as the mission's)
+checks types, ranges and unknown keys; :func:`validate_layout` the geometry (objects inside
+walls or floating in the air, a start pose that is not free). :func:`parse_scenario` does the
+same for a dict.
 """
 
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from types import MappingProxyType
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
+from pydantic import Field, ValidationError, model_validator
 
+from services.mission.load import (
+    MissionError,
+    list_shipped,
+    load_mission,
+    parse_mission,
+    read_toml,
+    resolve_shipped,
+)
+from services.mission.schema import (
+    ClassName,
+    Finite,
+    NonEmpty,
+    NonNegative,
+    Positive,
+    PositiveVec3,
+    Table,
+    Vec2,
+    as_tuples,
+    ccw_outline_problem,
+    error_line,
+)
+from services.mission.types import (  # noqa: F401  (re-exported: the simulator's names)
+    CameraSpec,
+    CatalogClass,
+    ClassPrior,
+    LrfSpec,
+    Mission,
+    OdometrySpec,
+    PlannerParams,
+    RobotSpec,
+    Sensors,
+)
 from sim import geometry as geo
-from sim.textures import CLASS_COLOURS
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 
-Vec2 = tuple[float, float]
 Vec3 = tuple[float, float, float]
 
 
@@ -100,105 +136,6 @@ class Distractor:
 
 
 @dataclass(frozen=True)
-class RobotSpec:
-    """The robot's start/goal pose, motion limits and the clearances both sides use.
-
-    ``radius_m``: the footprint the planner keeps free around the robot (path inflation).
-    ``clearance_margin_m``: how much of that the robot may lose before it refuses a path
-    (robot_io refuses closer than ``radius_m - clearance_margin_m`` to anything it knows).
-    The map misses what the LRF plane misses, and a planned path is cell-accurate: a table
-    top overhangs its legs (all the LRF sees) by 0.055 m, a cell centre is up to half a cell
-    diagonal (0.035 m at 0.05 m cells) from the true point: 0.1 m covers both.
-    ``capture_s``: dwell for one scan + image of a look-around or observation.
-    """
-
-    start_m: Vec2
-    start_yaw_rad: float
-    goal_m: Vec2
-    v_robot_m_s: float = 0.25
-    yaw_rate_rad_s: float = 0.5
-    radius_m: float = 0.3
-    clearance_margin_m: float = 0.1
-    capture_s: float = 0.5
-
-    @property
-    def refuse_radius_m(self) -> float:
-        """Closer than this to an obstacle, the robot refuses to go."""
-        return max(0.05, self.radius_m - self.clearance_margin_m)
-
-
-@dataclass(frozen=True)
-class LrfSpec:
-    """A planar laser range finder centred on the robot."""
-
-    height_m: float = 0.3
-    fov_deg: float = 270.0
-    step_deg: float = 0.25
-    range_min_m: float = 0.1
-    range_max_m: float = 10.0
-    noise_sigma_m: float = 0.01
-    rate_hz: float = 10.0
-
-    @property
-    def n_beams(self) -> int:
-        """Number of beams: fov/step + 1 (both ends included)."""
-        return int(round(self.fov_deg / self.step_deg)) + 1
-
-
-@dataclass(frozen=True)
-class CameraSpec:
-    """The head camera (pinhole, square pixels)."""
-
-    height_m: float = 1.4
-    width_px: int = 640
-    height_px: int = 480
-    hfov_deg: float = 60.0
-    rate_walking_hz: float = 1.0
-    depth_noise_k: float = 0.005
-    tilt_deg: float = -15.0
-    supersample: int = 1
-
-
-@dataclass(frozen=True)
-class OdometrySpec:
-    """Odometry drift model: random-walk sigma per metre travelled (0 = perfect)."""
-
-    drift_sigma_per_m: float = 0.0
-
-
-@dataclass(frozen=True)
-class Sensors:
-    """All sensors of the robot."""
-
-    lrf: LrfSpec = field(default_factory=LrfSpec)
-    camera: CameraSpec = field(default_factory=CameraSpec)
-    odometry: OdometrySpec = field(default_factory=OdometrySpec)
-
-
-@dataclass(frozen=True)
-class ClassPrior:
-    """Prior knowledge about one object class (paper Table I) and its box size."""
-
-    value: float
-    expected_number: float
-    size_m: Vec3
-
-
-@dataclass(frozen=True)
-class PlannerParams:
-    """Planner parameters the paper leaves open; placeholders documented per scenario."""
-
-    t_verify_s: float = 3.0
-    t_map_s: float = 10.0
-    k_area: float = 185.0
-    k_limit: float = 0.01
-    t_limit_s: float = 60.0
-    max_recognisable_range_m: float = 3.0
-    inlier_threshold: int = 12
-    extra: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
-
-
-@dataclass(frozen=True)
 class KnownCandidate:
     """An object candidate known beforehand (offline order planning)."""
 
@@ -231,7 +168,8 @@ class Known:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A whole scenario: world, robot, sensors, prior knowledge, planner parameters."""
+    """A whole scenario: the world the simulator builds and the mission the robot is told
+    (``robot``, ``sensors``, ``classes`` and ``planner`` are the mission's)."""
 
     name: str
     description: str
@@ -241,12 +179,34 @@ class Scenario:
     furniture: tuple[Furniture, ...]
     objects: tuple[TargetObject, ...]
     distractors: tuple[Distractor, ...]
-    robot: RobotSpec
-    sensors: Sensors
-    classes: Mapping[str, ClassPrior]
-    planner: PlannerParams
+    mission: Mission
     known: Known | None = None
-    source: str = ""
+    source: str = field(default="", compare=False)
+
+    @property
+    def robot(self) -> RobotSpec:
+        """The robot (the mission's: the simulator builds the robot it describes)."""
+        return self.mission.robot
+
+    @property
+    def sensors(self) -> Sensors:
+        """The robot's sensors (the mission's)."""
+        return self.mission.sensors
+
+    @property
+    def classes(self) -> Mapping[str, CatalogClass]:
+        """The mission's catalog: value, expected number, size and images per class."""
+        return self.mission.catalog
+
+    @property
+    def planner(self) -> PlannerParams:
+        """The mission's [planner] table."""
+        return self.mission.planner
+
+    def with_mission(self, **changes: Any) -> Scenario:
+        """The same world with the mission's fields ``changes`` replaced (robot=, sensors=,
+        planner=, catalog=)."""
+        return replace(self, mission=replace(self.mission, **changes))
 
     def wall_segments(self) -> list[Wall]:
         """All walls as centre-line segments: the outline (split at the door) + partitions.
@@ -297,20 +257,103 @@ def _v2(p: np.ndarray) -> Vec2:
 
 
 # ----------------------------------------------------------------------------------------
+# the world's schema (pydantic: types, ranges, unknown keys; geometry is validate_layout's)
+
+
+class DoorTable(Table):
+    center_m: Vec2
+    width_m: Positive
+
+
+class RoomTable(Table):
+    outline_m: tuple[Vec2, ...]
+    wall_height_m: Positive = 2.0
+    wall_thickness_m: Positive = 0.1
+    door: DoorTable | None = None
+
+    @model_validator(mode="after")
+    def _ccw(self) -> RoomTable:
+        problem = ccw_outline_problem(self.outline_m)
+        if problem:
+            raise ValueError(f"outline_m: {problem}")
+        return self
+
+
+class WallTable(Table):
+    from_m: Vec2
+    to_m: Vec2
+    thickness_m: Positive = 0.1
+    height_m: Positive = 2.0
+
+
+class FurnitureTable(Table):
+    kind: NonEmpty = "box"
+    center_m: Vec2
+    size_m: PositiveVec3
+    yaw_rad: Finite = 0.0
+
+
+class ObjectTable(Table):
+    id: NonEmpty
+    class_: ClassName = Field(alias="class")
+    position_m: Vec2
+    z_m: NonNegative = 0.0
+    yaw_rad: Finite = 0.0
+
+
+class DistractorTable(Table):
+    id: NonEmpty | None = None
+    colour_of: ClassName
+    texture_seed: int
+    position_m: Vec2
+    z_m: NonNegative = 0.0
+    yaw_rad: Finite = 0.0
+
+
+class KnownCandidateTable(Table):
+    id: NonEmpty
+    class_: ClassName = Field(alias="class")
+    position_m: Vec2
+
+
+class KnownRegionTable(Table):
+    id: NonEmpty
+    polygon_m: Annotated[tuple[Vec2, ...], Field(min_length=3)]
+    entry_points_m: Annotated[tuple[Vec2, ...], Field(min_length=1)] | None = None
+
+
+class KnownTable(Table):
+    candidates: tuple[KnownCandidateTable, ...] = ()
+    regions: tuple[KnownRegionTable, ...] = ()
+
+
+class ScenarioFile(Table):
+    """A scenario file: the world, and its mission (a file path, or an inline table)."""
+
+    name: NonEmpty
+    description: str = ""
+    seed: int = 0
+    mission: NonEmpty | dict[str, Any]
+    room: RoomTable
+    walls: tuple[WallTable, ...] = ()
+    furniture: tuple[FurnitureTable, ...] = ()
+    objects: tuple[ObjectTable, ...] = ()
+    distractors: tuple[DistractorTable, ...] = ()
+    known: KnownTable | None = None
+
+
+# ----------------------------------------------------------------------------------------
 # loading and parsing
 
 
 def resolve_scenario_path(name_or_path: str | Path) -> Path:
     """A bare name maps to `sim/scenarios/<name>.toml`; anything else is a path."""
-    p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists() or len(p.parts) > 1:
-        return p
-    return SCENARIO_DIR / f"{name_or_path}.toml"
+    return resolve_shipped(name_or_path, SCENARIO_DIR)
 
 
 def list_scenarios() -> list[str]:
     """Names of the scenarios shipped in `sim/scenarios/`."""
-    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+    return list_shipped(SCENARIO_DIR)
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
@@ -319,380 +362,124 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     if not path.is_file():
         raise ScenarioError(f"scenario file not found: {path} (known: {list_scenarios()})")
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: invalid TOML: {exc}") from exc
-    return parse_scenario(data, source=str(path))
+        data = read_toml(path, "scenario")
+    except MissionError as exc:
+        raise ScenarioError(str(exc)) from None
+    return parse_scenario(data, source=str(path), base_dir=path.parent)
 
 
-def parse_scenario(data: Mapping[str, Any], source: str = "") -> Scenario:
-    """Build and validate a Scenario from a parsed TOML dict."""
+def parse_scenario(data: Mapping[str, Any], source: str = "",
+                   base_dir: str | Path | None = None, *,
+                   mission: Mission | None = None) -> Scenario:
+    """Build and validate a Scenario from a parsed TOML dict. Its ``mission`` is a file path
+    (relative to ``base_dir``, default `sim/scenarios/`) or an inline table; ``mission=``
+    gives the Mission object instead (the dict's key is then optional)."""
     if not isinstance(data, Mapping):
         raise ScenarioError("scenario: expected a table")
-    name = _str(data, "name", "name")
-    description = _str(data, "description", "description", default="")
-    seed = _int(data, "seed", "seed", default=0)
+    if mission is not None and "mission" not in data:
+        data = {**data, "mission": "given"}
+    try:
+        f = ScenarioFile.model_validate(as_tuples(data), by_alias=True)
+    except ValidationError as exc:
+        raise ScenarioError(error_line(exc)) from None
+    base = Path(base_dir) if base_dir is not None else SCENARIO_DIR
+    if mission is None:
+        mission = _mission_of(data["mission"], base)
 
-    room = _parse_room(_table(data, "room", "room"))
-    walls = tuple(
-        _parse_wall(w, f"walls[{i}]") for i, w in enumerate(_array(data, "walls", "walls"))
-    )
-    furniture = tuple(
-        _parse_furniture(f, f"furniture[{i}]")
-        for i, f in enumerate(_array(data, "furniture", "furniture"))
-    )
-    classes = _parse_classes(_table(_table(data, "prior", "prior"), "classes", "prior.classes"))
-    objects = tuple(
-        _parse_object(o, f"objects[{i}]", classes)
-        for i, o in enumerate(_array(data, "objects", "objects"))
-    )
+    room = _room(f.room)
+    walls = tuple(Wall(w.from_m, w.to_m, float(w.thickness_m), float(w.height_m))
+                  for w in f.walls)
+    for i, w in enumerate(walls):
+        if math.dist(w.from_m, w.to_m) < 1e-3:
+            raise ScenarioError(f"walls[{i}]: from_m and to_m coincide")
+    catalog = mission.catalog
+
+    def class_of(name: str, key: str) -> str:
+        if name not in catalog:
+            raise ScenarioError(f"{key}: unknown class {name!r}; the mission's catalog has "
+                                f"{sorted(catalog)}")
+        return name
+
+    objects = tuple(TargetObject(o.id, class_of(o.class_, f"objects[{i}].class"),
+                                 _v(o.position_m), float(o.z_m), float(o.yaw_rad))
+                    for i, o in enumerate(f.objects))
     distractors = tuple(
-        _parse_distractor(d, f"distractors[{i}]", i, classes)
-        for i, d in enumerate(_array(data, "distractors", "distractors"))
-    )
-    robot = _parse_robot(_table(data, "robot", "robot"))
-    sensors = _parse_sensors(_table(data, "sensors", "sensors", default={}))
-    planner = _parse_planner(_table(data, "planner", "planner", default={}))
-    known = None
-    if "known" in data:
-        known = _parse_known(_table(data, "known", "known"), classes)
-
+        Distractor(d.id or f"distractor{i}", class_of(d.colour_of, f"distractors[{i}].colour_of"),
+                   int(d.texture_seed), _v(d.position_m), float(d.z_m), float(d.yaw_rad))
+        for i, d in enumerate(f.distractors))
     ids = [o.id for o in objects] + [d.id for d in distractors]
     dup = {i for i in ids if ids.count(i) > 1}
     if dup:
         raise ScenarioError(f"objects/distractors: duplicate id(s) {sorted(dup)}")
-
+    known = None if f.known is None else _known(f.known, class_of)
     scenario = Scenario(
-        name=name,
-        description=description,
-        seed=seed,
-        room=room,
-        walls=walls,
-        furniture=furniture,
-        objects=objects,
-        distractors=distractors,
-        robot=robot,
-        sensors=sensors,
-        classes=MappingProxyType(dict(classes)),
-        planner=planner,
-        known=known,
-        source=source,
-    )
+        name=f.name, description=f.description, seed=int(f.seed), room=room, walls=walls,
+        furniture=tuple(Furniture(x.kind, _v(x.center_m), tuple(float(v) for v in x.size_m),
+                                  float(x.yaw_rad)) for x in f.furniture),  # type: ignore[arg-type]
+        objects=objects, distractors=distractors, mission=mission, known=known, source=source)
     validate_layout(scenario)
     return scenario
 
 
-# ----------------------------------------------------------------------------------------
-# typed getters
+def tell_mission(s: Scenario, mission: Mission) -> Scenario:
+    """The same world with another mission told to its robot (``eis up --mission``),
+    checked as a scenario is: every box's class in the catalog, the start pose free."""
+    classes = [(f"objects[{i}].class", o.class_name) for i, o in enumerate(s.objects)]
+    classes += [(f"distractors[{i}].colour_of", d.colour_of) for i, d in enumerate(s.distractors)]
+    for key, name in classes:
+        if name not in mission.catalog:
+            raise ScenarioError(f"{key}: unknown class {name!r}; the mission's catalog has "
+                                f"{sorted(mission.catalog)}")
+    out = replace(s, mission=mission)
+    validate_layout(out)
+    return out
 
 
-def _table(d: Mapping[str, Any], key: str, path: str, default: Any = None) -> Mapping[str, Any]:
-    if key not in d:
-        if default is not None:
-            return default
-        raise ScenarioError(f"{path}: missing table")
-    v = d[key]
-    if not isinstance(v, Mapping):
-        raise ScenarioError(f"{path}: expected a table, got {type(v).__name__}")
-    return v
+def _mission_of(ref: str | Mapping[str, Any], base: Path) -> Mission:
+    """The scenario's mission: a file (relative to the scenario's folder) or a table."""
+    try:
+        if isinstance(ref, str):
+            p = Path(ref)
+            return load_mission(p if p.is_absolute() else base / p)
+        return parse_mission(ref, base_dir=base, key_prefix="mission.")
+    except MissionError as exc:
+        raise ScenarioError(f"mission: {exc}" if isinstance(ref, str) else str(exc)) from None
 
 
-def _array(d: Mapping[str, Any], key: str, path: str) -> list[Mapping[str, Any]]:
-    v = d.get(key, [])
-    if not isinstance(v, list) or not all(isinstance(x, Mapping) for x in v):
-        raise ScenarioError(f"{path}: expected an array of tables ([[{key}]])")
-    return v
+def _v(p: tuple[float, ...]) -> Vec2:
+    return (float(p[0]), float(p[1]))
 
 
-def _str(d: Mapping[str, Any], key: str, path: str, default: str | None = None) -> str:
-    if key not in d:
-        if default is None:
-            raise ScenarioError(f"{path}: missing")
-        return default
-    v = d[key]
-    if not isinstance(v, str) or (default is None and not v):
-        raise ScenarioError(f"{path}: expected a non-empty string, got {v!r}")
-    return v
-
-
-def _float(
-    d: Mapping[str, Any],
-    key: str,
-    path: str,
-    default: float | None = None,
-    *,
-    positive: bool = False,
-    non_negative: bool = False,
-) -> float:
-    if key not in d:
-        if default is None:
-            raise ScenarioError(f"{path}: missing")
-        return float(default)
-    v = d[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ScenarioError(f"{path}: expected a number, got {v!r}")
-    v = float(v)
-    if not math.isfinite(v):
-        raise ScenarioError(f"{path}: must be finite, got {v}")
-    if positive and v <= 0.0:
-        raise ScenarioError(f"{path}: must be > 0, got {v}")
-    if non_negative and v < 0.0:
-        raise ScenarioError(f"{path}: must be >= 0, got {v}")
-    return v
-
-
-def _int(d: Mapping[str, Any], key: str, path: str, default: int | None = None) -> int:
-    if key not in d:
-        if default is None:
-            raise ScenarioError(f"{path}: missing")
-        return default
-    v = d[key]
-    if isinstance(v, bool) or not isinstance(v, int):
-        raise ScenarioError(f"{path}: expected an integer, got {v!r}")
-    return v
-
-
-def _vec(v: Any, n: int, path: str, *, positive: bool = False) -> tuple[float, ...]:
-    if not isinstance(v, list) or len(v) != n:
-        raise ScenarioError(f"{path}: expected a list of {n} numbers, got {v!r}")
-    out = []
-    for i, x in enumerate(v):
-        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
-            raise ScenarioError(f"{path}[{i}]: expected a finite number, got {x!r}")
-        if positive and x <= 0:
-            raise ScenarioError(f"{path}[{i}]: must be > 0, got {x!r}")
-        out.append(float(x))
-    return tuple(out)
-
-
-def _vec_key(d: Mapping[str, Any], key: str, n: int, path: str, **kw: Any) -> tuple[float, ...]:
-    if key not in d:
-        raise ScenarioError(f"{path}: missing")
-    return _vec(d[key], n, path, **kw)
-
-
-def _poly(v: Any, path: str, min_points: int = 3) -> tuple[Vec2, ...]:
-    if not isinstance(v, list) or len(v) < min_points:
-        raise ScenarioError(f"{path}: expected a list of >= {min_points} [x, y] points")
-    return tuple(_vec(p, 2, f"{path}[{i}]") for i, p in enumerate(v))  # type: ignore[misc]
-
-
-# ----------------------------------------------------------------------------------------
-# sections
-
-
-def _parse_room(d: Mapping[str, Any]) -> Room:
-    outline = _poly(d.get("outline_m"), "room.outline_m")
-    area = geo.polygon_area_m2(outline)
-    if area <= 0:
-        raise ScenarioError(f"room.outline_m: must be counter-clockwise with area > 0 ({area})")
+def _room(r: RoomTable) -> Room:
+    outline = tuple(_v(p) for p in r.outline_m)
     door = None
-    if "door" in d:
-        dd = _table(d, "door", "room.door")
-        center = _vec_key(dd, "center_m", 2, "room.door.center_m")
-        width = _float(dd, "width_m", "room.door.width_m", positive=True)
+    if r.door is not None:
+        center, width = _v(r.door.center_m), float(r.door.width_m)
         edges = [(outline[i], outline[(i + 1) % len(outline)]) for i in range(len(outline))]
         on = [e for e in edges if geo.point_segment_distance_m(center, *e) <= 1e-3]
         if not on:
             raise ScenarioError("room.door.center_m: must lie on an edge of room.outline_m")
         a, b = on[0]
-        half = width / 2.0
-        if math.dist(a, center) < half or math.dist(b, center) < half:
+        if math.dist(a, center) < width / 2.0 or math.dist(b, center) < width / 2.0:
             raise ScenarioError("room.door.width_m: the door does not fit on its outline edge")
-        door = Door(center, width)  # type: ignore[arg-type]
-    return Room(
-        outline_m=outline,
-        wall_height_m=_float(d, "wall_height_m", "room.wall_height_m", 2.0, positive=True),
-        wall_thickness_m=_float(
-            d, "wall_thickness_m", "room.wall_thickness_m", 0.1, positive=True
-        ),
-        door=door,
-    )
+        door = Door(center, width)
+    return Room(outline, float(r.wall_height_m), float(r.wall_thickness_m), door)
 
 
-def _parse_wall(d: Mapping[str, Any], path: str) -> Wall:
-    a = _vec_key(d, "from_m", 2, f"{path}.from_m")
-    b = _vec_key(d, "to_m", 2, f"{path}.to_m")
-    if math.dist(a, b) < 1e-3:
-        raise ScenarioError(f"{path}: from_m and to_m coincide")
-    return Wall(
-        a,  # type: ignore[arg-type]
-        b,  # type: ignore[arg-type]
-        _float(d, "thickness_m", f"{path}.thickness_m", 0.1, positive=True),
-        _float(d, "height_m", f"{path}.height_m", 2.0, positive=True),
-    )
-
-
-def _parse_furniture(d: Mapping[str, Any], path: str) -> Furniture:
-    return Furniture(
-        kind=_str(d, "kind", f"{path}.kind", default="box"),
-        center_m=_vec_key(d, "center_m", 2, f"{path}.center_m"),  # type: ignore[arg-type]
-        size_m=_vec_key(d, "size_m", 3, f"{path}.size_m", positive=True),  # type: ignore[arg-type]
-        yaw_rad=_float(d, "yaw_rad", f"{path}.yaw_rad", 0.0),
-    )
-
-
-def _parse_classes(d: Mapping[str, Any]) -> dict[str, ClassPrior]:
-    if not d:
-        raise ScenarioError("prior.classes: at least one class is required")
-    out = {}
-    for name, c in d.items():
-        path = f"prior.classes.{name}"
-        if name not in CLASS_COLOURS:
-            raise ScenarioError(f"{path}: no colour/texture for class {name!r}; "
-                                f"known: {sorted(CLASS_COLOURS)}")
-        if not isinstance(c, Mapping):
-            raise ScenarioError(f"{path}: expected a table")
-        out[name] = ClassPrior(
-            value=_float(c, "value", f"{path}.value", non_negative=True),
-            expected_number=_float(c, "expected_number", f"{path}.expected_number",
-                                   non_negative=True),
-            size_m=_vec_key(c, "size_m", 3, f"{path}.size_m", positive=True),  # type: ignore[arg-type]
-        )
-    return out
-
-
-def _class_key(d: Mapping[str, Any], key: str, path: str, classes: Mapping[str, Any]) -> str:
-    c = _str(d, key, path)
-    if c not in classes:
-        raise ScenarioError(f"{path}: unknown class {c!r}; [prior.classes] has {sorted(classes)}")
-    return c
-
-
-def _parse_object(d: Mapping[str, Any], path: str, classes: Mapping[str, Any]) -> TargetObject:
-    return TargetObject(
-        id=_str(d, "id", f"{path}.id"),
-        class_name=_class_key(d, "class", f"{path}.class", classes),
-        position_m=_vec_key(d, "position_m", 2, f"{path}.position_m"),  # type: ignore[arg-type]
-        z_m=_float(d, "z_m", f"{path}.z_m", 0.0, non_negative=True),
-        yaw_rad=_float(d, "yaw_rad", f"{path}.yaw_rad", 0.0),
-    )
-
-
-def _parse_distractor(
-    d: Mapping[str, Any], path: str, index: int, classes: Mapping[str, Any]
-) -> Distractor:
-    return Distractor(
-        id=_str(d, "id", f"{path}.id", default=f"distractor{index}"),
-        colour_of=_class_key(d, "colour_of", f"{path}.colour_of", classes),
-        texture_seed=_int(d, "texture_seed", f"{path}.texture_seed"),
-        position_m=_vec_key(d, "position_m", 2, f"{path}.position_m"),  # type: ignore[arg-type]
-        z_m=_float(d, "z_m", f"{path}.z_m", 0.0, non_negative=True),
-        yaw_rad=_float(d, "yaw_rad", f"{path}.yaw_rad", 0.0),
-    )
-
-
-def _parse_robot(d: Mapping[str, Any]) -> RobotSpec:
-    start = _vec_key(d, "start_m", 2, "robot.start_m")
-    goal = _vec(d["goal_m"], 2, "robot.goal_m") if "goal_m" in d else start
-    return RobotSpec(
-        start_m=start,  # type: ignore[arg-type]
-        start_yaw_rad=_float(d, "start_yaw_rad", "robot.start_yaw_rad", 0.0),
-        goal_m=goal,  # type: ignore[arg-type]
-        v_robot_m_s=_float(d, "v_robot_m_s", "robot.v_robot_m_s", 0.25, positive=True),
-        yaw_rate_rad_s=_float(d, "yaw_rate_rad_s", "robot.yaw_rate_rad_s", 0.5, positive=True),
-        radius_m=_float(d, "radius_m", "robot.radius_m", 0.3, positive=True),
-        clearance_margin_m=_float(d, "clearance_margin_m", "robot.clearance_margin_m", 0.1,
-                                  non_negative=True),
-        capture_s=_float(d, "capture_s", "robot.capture_s", 0.5, positive=True),
-    )
-
-
-def _parse_sensors(d: Mapping[str, Any]) -> Sensors:
-    lrf_d = _table(d, "lrf", "sensors.lrf", default={})
-    p = "sensors.lrf"
-    lrf = LrfSpec(
-        height_m=_float(lrf_d, "height_m", f"{p}.height_m", 0.3, positive=True),
-        fov_deg=_float(lrf_d, "fov_deg", f"{p}.fov_deg", 270.0, positive=True),
-        step_deg=_float(lrf_d, "step_deg", f"{p}.step_deg", 0.25, positive=True),
-        range_min_m=_float(lrf_d, "range_min_m", f"{p}.range_min_m", 0.1, non_negative=True),
-        range_max_m=_float(lrf_d, "range_max_m", f"{p}.range_max_m", 10.0, positive=True),
-        noise_sigma_m=_float(lrf_d, "noise_sigma_m", f"{p}.noise_sigma_m", 0.01,
-                             non_negative=True),
-        rate_hz=_float(lrf_d, "rate_hz", f"{p}.rate_hz", 10.0, positive=True),
-    )
-    if lrf.fov_deg > 360.0:
-        raise ScenarioError(f"{p}.fov_deg: must be <= 360, got {lrf.fov_deg}")
-    if lrf.range_min_m >= lrf.range_max_m:
-        raise ScenarioError(f"{p}.range_min_m: must be < range_max_m")
-    if lrf.n_beams > 20000:
-        raise ScenarioError(f"{p}.step_deg: too many beams ({lrf.n_beams})")
-    cam_d = _table(d, "camera", "sensors.camera", default={})
-    p = "sensors.camera"
-    cam = CameraSpec(
-        height_m=_float(cam_d, "height_m", f"{p}.height_m", 1.4, positive=True),
-        width_px=_int(cam_d, "width_px", f"{p}.width_px", 640),
-        height_px=_int(cam_d, "height_px", f"{p}.height_px", 480),
-        hfov_deg=_float(cam_d, "hfov_deg", f"{p}.hfov_deg", 60.0, positive=True),
-        rate_walking_hz=_float(cam_d, "rate_walking_hz", f"{p}.rate_walking_hz", 1.0,
-                               positive=True),
-        depth_noise_k=_float(cam_d, "depth_noise_k", f"{p}.depth_noise_k", 0.005,
-                             non_negative=True),
-        tilt_deg=_float(cam_d, "tilt_deg", f"{p}.tilt_deg", -15.0),
-        supersample=_int(cam_d, "supersample", f"{p}.supersample", 1),
-    )
-    if not 1 <= cam.supersample <= 4:
-        raise ScenarioError(f"{p}.supersample: must be 1..4")
-    if not -80.0 <= cam.tilt_deg <= 80.0:
-        raise ScenarioError(f"{p}.tilt_deg: must be in -80..80")
-    for key in ("width_px", "height_px"):
-        if not 16 <= getattr(cam, key) <= 4096:
-            raise ScenarioError(f"{p}.{key}: must be in 16..4096")
-    if cam.hfov_deg >= 170.0:
-        raise ScenarioError(f"{p}.hfov_deg: must be < 170")
-    odo_d = _table(d, "odometry", "sensors.odometry", default={})
-    odo = OdometrySpec(
-        drift_sigma_per_m=_float(odo_d, "drift_sigma_per_m", "sensors.odometry.drift_sigma_per_m",
-                                 0.0, non_negative=True)
-    )
-    return Sensors(lrf=lrf, camera=cam, odometry=odo)
-
-
-_PLANNER_FLOATS = ("t_verify_s", "t_map_s", "k_area", "k_limit", "t_limit_s",
-                   "max_recognisable_range_m")
-
-
-def _parse_planner(d: Mapping[str, Any]) -> PlannerParams:
-    defaults = PlannerParams()
-    kw: dict[str, Any] = {}
-    for key in _PLANNER_FLOATS:
-        kw[key] = _float(d, key, f"planner.{key}", getattr(defaults, key), non_negative=True)
-    kw["inlier_threshold"] = _int(d, "inlier_threshold", "planner.inlier_threshold",
-                                  defaults.inlier_threshold)
-    extra = {}
-    for k, v in d.items():
-        if k in kw:
-            continue
-        if isinstance(v, float) and not math.isfinite(v):
-            raise ScenarioError(f"planner.{k}: must be finite, got {v}")
-        extra[k] = v
-    return PlannerParams(**kw, extra=MappingProxyType(extra))
-
-
-def _parse_known(d: Mapping[str, Any], classes: Mapping[str, Any]) -> Known:
-    cands = []
-    for i, c in enumerate(_array(d, "candidates", "known.candidates")):
-        p = f"known.candidates[{i}]"
-        cands.append(KnownCandidate(
-            id=_str(c, "id", f"{p}.id"),
-            class_name=_class_key(c, "class", f"{p}.class", classes),
-            position_m=_vec_key(c, "position_m", 2, f"{p}.position_m"),  # type: ignore[arg-type]
-        ))
+def _known(k: KnownTable, class_of: Any) -> Known:
+    cands = tuple(KnownCandidate(c.id, class_of(c.class_, f"known.candidates[{i}].class"),
+                                 _v(c.position_m)) for i, c in enumerate(k.candidates))
     regions = []
-    for i, r in enumerate(_array(d, "regions", "known.regions")):
-        p = f"known.regions[{i}]"
-        poly = _poly(r.get("polygon_m"), f"{p}.polygon_m")
+    for i, r in enumerate(k.regions):
+        poly = tuple(_v(p) for p in r.polygon_m)
         if abs(geo.polygon_area_m2(poly)) < 1e-6:
-            raise ScenarioError(f"{p}.polygon_m: zero area")
-        entries: tuple[Vec2, ...] = ()
-        if "entry_points_m" in r:
-            entries = _poly(r["entry_points_m"], f"{p}.entry_points_m", min_points=1)
-        regions.append(KnownRegion(_str(r, "id", f"{p}.id"), poly, entries))
+            raise ScenarioError(f"known.regions[{i}].polygon_m: zero area")
+        regions.append(KnownRegion(r.id, poly, tuple(_v(p) for p in r.entry_points_m or ())))
     ids = [c.id for c in cands] + [r.id for r in regions]
     dup = {i for i in ids if ids.count(i) > 1}
     if dup:
         raise ScenarioError(f"known: duplicate id(s) {sorted(dup)}")
-    return Known(tuple(cands), tuple(regions))
+    return Known(cands, tuple(regions))
 
 
 # ----------------------------------------------------------------------------------------
@@ -770,15 +557,16 @@ def validate_layout(s: Scenario) -> None:
     r = s.robot.radius_m
     for key, p in (("start_m", s.robot.start_m), ("goal_m", s.robot.goal_m)):
         if not inside(p):
-            raise ScenarioError(f"robot.{key}: outside the room")
+            raise ScenarioError(f"mission.robot.{key}: outside the room")
         if wall_clearance(p) < r:
-            raise ScenarioError(f"robot.{key}: within robot.radius_m of a wall")
+            raise ScenarioError(f"mission.robot.{key}: within robot.radius_m of a wall")
         for k, fr in enumerate(furn_rects):
             if geo.point_rect_distance_m(p, fr) < r:
-                raise ScenarioError(f"robot.{key}: within robot.radius_m of furniture[{k}]")
+                raise ScenarioError(
+                    f"mission.robot.{key}: within robot.radius_m of furniture[{k}]")
         for bp, bc in boxes:
             if geo.point_rect_distance_m(p, bc) < r:
-                raise ScenarioError(f"robot.{key}: within robot.radius_m of {bp}")
+                raise ScenarioError(f"mission.robot.{key}: within robot.radius_m of {bp}")
 
     if s.known is not None:
         for i, c in enumerate(s.known.candidates):

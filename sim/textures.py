@@ -13,8 +13,10 @@ colour, with black and white specks at the extremes), so that
 Generic primitives (circles, dots, straight-stroke glyphs, drawn text) were tried and dropped:
 identical shapes on different faces raised wrong-face inliers to a max of 28.
 
-The images are also the robot's reference images: perception builds its SIFT references and
-colour models from :func:`face_texture`, the simulator pastes the same images on the boxes.
+These are the paper catalog's photos: :func:`write_catalog` writes them as image files
+(`sim/scenarios/catalog/paper/`, ``python -m sim.textures DIR``); missions name those files,
+perception builds its SIFT references and colour models from them and the simulator pastes
+them on the boxes. Distractors wear :func:`face_texture` with a ``texture_seed``.
 
 Face order (index 0..5): ``+x, -x, +y, -y, +z, -z`` of the object's own frame. A side face
 (0..3) is drawn as seen from outside the box, looking at the face, with image up = +z. The top
@@ -28,6 +30,7 @@ from __future__ import annotations
 
 import zlib
 from functools import lru_cache
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -89,25 +92,33 @@ def _noise_field(rng: np.random.Generator, n_px: int) -> np.ndarray:
 
 
 def face_texture(
-    class_name: str, face_index: int, size_px: int = 256, *, texture_seed: int | None = None
+    class_name: str, face_index: int, size_px: int = 256, *, texture_seed: int | None = None,
+    colour: tuple[int, int, int] | None = None,
 ) -> np.ndarray:
     """The texture of one face of a class's box, HxWx3 uint8 RGB, deterministic.
 
-    ``texture_seed=None`` gives the class's reference texture (the real target object); any
-    integer gives a distractor texture: same dominant colour, unrelated pattern. Returns a
-    fresh (writable) copy of a cached image.
+    ``texture_seed=None`` gives the class's reference texture (the paper catalog's images,
+    ``write_catalog``); any integer gives a distractor texture: same dominant colour,
+    unrelated pattern. ``colour`` (RGB) is the dominant colour of a class that has none in
+    ``CLASS_COLOURS`` (a catalog from photos: :func:`class_colour`). Returns a fresh
+    (writable) copy of a cached image.
     """
-    _check_args(class_name, face_index, size_px)
+    if colour is None:
+        _check_args(class_name, face_index, size_px)
+    else:
+        _check_args("A", face_index, size_px)
     seed = None if texture_seed is None else int(texture_seed)
-    return _face_texture_cached(class_name, int(face_index), int(size_px), seed).copy()
+    rgb = tuple(int(c) for c in (colour or CLASS_COLOURS[class_name]))
+    return _face_texture_cached(class_name, int(face_index), int(size_px), seed, rgb).copy()
 
 
 @lru_cache(maxsize=256)
 def _face_texture_cached(
-    class_name: str, face_index: int, size_px: int, texture_seed: int | None
+    class_name: str, face_index: int, size_px: int, texture_seed: int | None,
+    colour: tuple[int, int, int],
 ) -> np.ndarray:
     rng = _face_rng(class_name, face_index, texture_seed)
-    base = np.array(CLASS_COLOURS[class_name], dtype=float)
+    base = np.array(colour, dtype=float)
     # drawn on a fixed 512 px canvas so that every size_px shows the same picture
     canvas = 512
     field = _noise_field(rng, canvas)
@@ -125,12 +136,73 @@ def _face_texture_cached(
 
 
 def face_textures(
-    class_name: str, size_px: int = 256, *, texture_seed: int | None = None
+    class_name: str, size_px: int = 256, *, texture_seed: int | None = None,
+    colour: tuple[int, int, int] | None = None,
 ) -> list[np.ndarray]:
     """The six face textures of a class's box in face order ``+x, -x, +y, -y, +z, -z``."""
-    return [
-        face_texture(class_name, i, size_px, texture_seed=texture_seed) for i in range(_N_FACES)
-    ]
+    return [face_texture(class_name, i, size_px, texture_seed=texture_seed, colour=colour)
+            for i in range(_N_FACES)]
+
+
+def class_colour(class_name: str, references: list[np.ndarray]) -> tuple[int, int, int]:
+    """A class's dominant colour (what its distractors wear): ``CLASS_COLOURS`` for the
+    paper's classes, else the median colour of the saturated pixels (S >= 60, V >= 40) of
+    its reference images."""
+    if class_name in CLASS_COLOURS:
+        return CLASS_COLOURS[class_name]
+    pixels = []
+    for img in references:
+        hsv = cv2.cvtColor(np.ascontiguousarray(img), cv2.COLOR_RGB2HSV)
+        pixels.append(img[(hsv[..., 1] >= 60) & (hsv[..., 2] >= 40)])
+    px = np.concatenate(pixels) if pixels else np.zeros((0, 3), np.uint8)
+    if len(px) == 0:
+        return (128, 128, 128)
+    med = np.median(px, axis=0)
+    return (int(med[0]), int(med[1]), int(med[2]))
+
+
+#: The paper's catalog: reference images of classes A, B, C (``write_catalog``).
+PAPER_CATALOG_CLASSES: tuple[str, ...] = ("A", "B", "C")
+#: Face file names in face order (the mission's face names, ``services.mission.types``).
+CATALOG_FACE_FILES: tuple[str, ...] = ("front", "back", "left", "right", "top", "bottom")
+
+
+def write_catalog(directory: str | Path, classes: tuple[str, ...] = PAPER_CATALOG_CLASSES,
+                  size_px: int = 256) -> list[Path]:
+    """Write the reference textures as image files ``DIR/<class>/<face>.png`` (8-bit palette
+    PNGs: each face has fewer than 256 colours, so the files are exact and ~15 KB). These
+    are the paper catalog's photos: the missions name them, perception matches them and the
+    simulator pastes them on the boxes."""
+    from PIL import Image
+
+    out = []
+    for name in classes:
+        for face, img in zip(CATALOG_FACE_FILES, face_textures(name, size_px), strict=True):
+            colours, index = np.unique(img.reshape(-1, 3), axis=0, return_inverse=True)
+            if len(colours) > 256:
+                raise ValueError(f"{name}/{face}: {len(colours)} colours, no palette PNG")
+            pal = Image.fromarray(index.reshape(img.shape[:2]).astype(np.uint8), mode="P")
+            pal.putpalette(colours.astype(np.uint8).ravel().tolist())
+            path = Path(directory) / name / f"{face}.png"
+            path.parent.mkdir(parents=True, exist_ok=True)
+            pal.save(path, format="PNG", optimize=True)
+            out.append(path)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m sim.textures DIR``: write the paper catalog's images into DIR."""
+    import sys
+
+    args = sys.argv[1:] if argv is None else argv
+    if len(args) != 1:
+        print("usage: python -m sim.textures DIR   (e.g. sim/scenarios/catalog/paper)",
+              file=sys.stderr)
+        return 2
+    paths = write_catalog(args[0])
+    print(f"wrote {len(paths)} images ({sum(p.stat().st_size for p in paths)} bytes) "
+          f"to {args[0]}")
+    return 0
 
 
 def texture_atlas(faces: list[np.ndarray]) -> np.ndarray:
@@ -155,3 +227,7 @@ def dominant_fraction(
     dh = np.minimum(dh, 180 - dh) * 2.0  # OpenCV hue is degrees / 2
     mask = (dh <= tol_deg) & (hsv[..., 1] >= 60) & (hsv[..., 2] >= 40)
     return float(mask.mean())
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -28,6 +28,7 @@ from __future__ import annotations
 import logging
 import shutil
 import tempfile
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -35,9 +36,10 @@ import cv2
 import numpy as np
 import pybullet as p
 
+from services.mission.load import class_faces
 from sim import geometry as geo
 from sim.scenario import Scenario
-from sim.textures import face_textures, texture_atlas
+from sim.textures import class_colour, face_textures, texture_atlas
 
 _LOG = logging.getLogger(__name__)
 
@@ -245,10 +247,13 @@ def _quat_yaw(yaw_rad: float) -> tuple[float, float, float, float]:
 class World:
     """A scenario built in a fresh PyBullet DIRECT client. Close it (or use ``with``)."""
 
-    def __init__(self, scenario: Scenario, *, texture_px: int = 256) -> None:
-        """Connect a DIRECT client and build every body of ``scenario``."""
+    def __init__(self, scenario: Scenario, *, texture_px: int = 256,
+                 textures: Mapping[str, Sequence[np.ndarray]] | None = None) -> None:
+        """Connect a DIRECT client and build every body of ``scenario``; target objects wear
+        their catalog's reference images, or ``textures[class]`` (six RGB faces) if given."""
         self.scenario = scenario
         self.texture_px = int(texture_px)
+        self._textures = dict(textures or {})
         self.client = p.connect(p.DIRECT)
         if self.client < 0:
             raise RuntimeError("could not open a PyBullet DIRECT client")
@@ -375,8 +380,7 @@ class World:
                       size_m: tuple[float, float, float], yaw_rad: float, class_name: str,
                       texture_seed: int | None, name: str) -> int:
         cid = self.client
-        faces = face_textures(class_name, self.texture_px, texture_seed=texture_seed)
-        atlas = texture_atlas(faces)
+        atlas = texture_atlas(self._faces(class_name, texture_seed))
         tex_path = self._tmpdir / f"{name}.png"
         cv2.imwrite(str(tex_path), atlas[:, :, ::-1])
         mesh = box_mesh(size_m, (atlas.shape[1], atlas.shape[0]), self.texture_px)
@@ -405,6 +409,20 @@ class World:
             Obstacle(name, geo.rect_corners(pose_xy, size_m[:2], yaw_rad), z_m, z_m + size_m[2])
         )
         return body
+
+    def _faces(self, class_name: str, texture_seed: int | None) -> list[np.ndarray]:
+        """The six face images of a box, ``texture_px`` square: a target object wears its
+        class's reference images from the mission's catalog (the photos the robot is told,
+        stretched over each face), a distractor a procedural texture of that class's colour."""
+        references = list(self._textures[class_name]) if class_name in self._textures \
+            else class_faces(self.scenario.classes[class_name])
+        if texture_seed is not None:
+            return face_textures(class_name, self.texture_px, texture_seed=texture_seed,
+                                 colour=class_colour(class_name, references))
+        n = self.texture_px
+        return [f if f.shape[:2] == (n, n) else
+                cv2.resize(f, (n, n), interpolation=cv2.INTER_AREA if f.shape[0] > n
+                           else cv2.INTER_CUBIC) for f in references]
 
     def _build(self) -> None:
         s = self.scenario

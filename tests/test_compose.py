@@ -66,8 +66,7 @@ def test_every_container_runs_a_real_eis_command(compose: dict) -> None:
         # the command's flags are accepted by the real service (its --help parses them)
         argv = [
             a.replace("${EIS_SCENARIO:-paper_fig10}", "paper_fig10").replace(
-                "${EIS_LOSS:-none}", "none"
-            )
+                "${EIS_LOSS:-none}", "none").replace("${EIS_MISSION:-paper_fig10}", "paper_fig10")
             for a in command
         ]
         out = subprocess.run(
@@ -129,3 +128,17 @@ def test_each_container_is_its_own_identity(compose: dict) -> None:
         assert compose["secrets"][secret]["file"] == f"./deploy/secrets/{identity}.password"
         assert not any("PASSWORD" in k and not k.endswith("_FILE") for k in env), name
     assert "deploy/secrets/" in (ROOT / ".gitignore").read_text().splitlines()
+
+
+def test_the_real_profile_runs_on_a_mission_file(compose: dict) -> None:
+    """On a real robot nothing reads a simulator scenario: robot_io's ros2 backend takes none,
+    and mapper, perception, planner and viewer are told the mission file (EIS_MISSION, in the
+    mounted deploy/mission/)."""
+    services = _project_services(compose)
+    real = services["robot_io-real"]["command"]
+    assert "--scenario" not in real and real[real.index("--backend") + 1] == "ros2"
+    for name in ("mapper", "perception", "planner", "viewer"):
+        command = services[name]["command"]
+        assert "--scenario" not in command, name
+        assert command[command.index("--mission") + 1] == "${EIS_MISSION:-paper_fig10}", name
+        assert "./deploy/mission:/app/mission:ro" in services[name]["volumes"], name

@@ -71,7 +71,9 @@ def test_bad_input_is_one_line_and_exit_2(argv, tmp_path, capsys, monkeypatch):
 
 
 @pytest.mark.parametrize("text, key", [
-    ('name = "x"\n[room]\noutline_m = [[0, 0], [1, 0]]\n', "room.outline_m"),
+    ('name = "x"\nmission = "m.toml"\n[room]\noutline_m = [[0, 0], [1, 0]]\n',
+     "room.outline_m"),
+    ('name = "x"\n[room]\noutline_m = [[0, 0], [1, 0], [1, 1]]\n', "mission: missing"),
     ("name = \n", "invalid TOML"),
 ])
 def test_bad_file_is_one_line_and_exit_2(text, key, tmp_path, capsys):

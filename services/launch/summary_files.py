@@ -158,20 +158,25 @@ class MissionFacts:
 
 
 def mission_facts(out_dir: Path) -> MissionFacts:
-    """t_limit (``--t-limit`` or the scenario's), k_limit and class values of the mission
-    recorded in ``out_dir/recording.mcap`` (empty facts if they cannot be read)."""
+    """t_limit (``--t-limit`` or the mission's), k_limit and class values of the mission
+    recorded in ``out_dir/recording.mcap``: the mission file the planner was started with
+    (its recorded flags); empty facts if they cannot be read."""
     try:
-        from services.bus.mcap_io import read_metadata
-        from sim.scenario import load_scenario
+        import json
 
-        mission = read_metadata(out_dir / "recording.mcap").get("eis.mission", {})
-        scenario = load_scenario(mission.get("scenario", "paper_fig10"))
-        t_limit = mission.get("t_limit", "None")
-        return MissionFacts(
-            scenario.planner.t_limit_s if t_limit in ("None", "") else float(t_limit),
-            float(scenario.planner.k_limit),
-            {name: float(c.value) for name, c in scenario.classes.items()})
-    except Exception:  # no recording, no metadata, a scenario that moved: draw without
+        from services.bus.mcap_io import read_metadata
+        from services.mission.load import mission_from_args
+        from services.planner.node import parse_args
+
+        meta = read_metadata(out_dir / "recording.mcap")
+        argv = meta["eis.services"]["planner"]
+        args = parse_args(json.loads(argv) if isinstance(argv, str) else list(argv))
+        planner = mission_from_args(args).planner
+        values = {name: float(c.value) for name, c in mission_from_args(args).catalog.items()}
+        t_limit = planner.t_limit_s if args.t_limit is None else float(args.t_limit)
+        k_limit = planner.k_limit if args.k_limit is None else float(args.k_limit)
+        return MissionFacts(t_limit, float(k_limit), values)
+    except Exception:  # no recording, no metadata, a mission that moved: draw without
         return MissionFacts()
 
 

@@ -37,6 +37,7 @@ from typing import NoReturn, TextIO
 from services.bus import access, codec, schema
 from services.bus.lifecycle import setup_logging, stop_on_signals
 from services.bus.limits import grid_problem
+from services.bus.mcap_io import recording_segments
 from services.bus.node_runner import RECOVER_ENV
 from services.bus.summary_check import summary_json_problem
 from services.bus.zenoh_bus import Bus, BusConfig, Inbox, Publisher
@@ -51,7 +52,8 @@ LOSSES = ("none", "soft", "hard")
 PLANNERS = ("eis", "greedy")
 # what eis up follows (as the operator): progress lines, the map and the summary
 FOLLOWED = (schema.SUMMARY, schema.PLAN, schema.ROBOT_STATUS, schema.MAP)
-RESTARTABLE = ("mapper", "perception", "planner", "viewer")  # rebuilt from the log
+# rebuilt from the log; the recorder continues the recording in a new segment
+RESTARTABLE = ("recorder", "mapper", "perception", "planner", "viewer")
 MAX_RESTARTS = 3  # per service and mission
 RESTART_BACKOFF_S = 0.5  # doubled after each restart
 ESTOP_MATCH_S = 1.0  # how long a failing launcher waits for robot_io's e-stop subscriber
@@ -96,8 +98,14 @@ def _port(text: str) -> int:
 def parse_args(argv: list[str]) -> argparse.Namespace:
     """The flags of ``eis up`` (ARCHITECTURE.md, Command line); bad values exit 2."""
     p = _OneLineParser(prog="eis up", description=__doc__.split("\n\n")[0])
-    p.add_argument("--scenario", default="paper_fig10", help="scenario name or TOML path")
-    p.add_argument("--loss", choices=LOSSES, default="none", help="deadline loss L1/L2/L3")
+    p.add_argument("--scenario", default="paper_fig10",
+                   help="simulator scenario (name or TOML path): the world robot_io's PyBullet "
+                        "backend builds, and the mission it tells the robot")
+    p.add_argument("--mission", default=None,
+                   help="mission file (or shipped name) the services are told instead of the "
+                        "scenario's; with --backend ros2 the whole configuration")
+    p.add_argument("--loss", choices=LOSSES, default=None,
+                   help="deadline loss L1/L2/L3 (default: the mission's [planner] loss)")
     p.add_argument("--t-limit", type=POSITIVE_S, default=None, help="deadline t_limit in s")
     p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
     p.add_argument("--planner", choices=PLANNERS, default="eis",
@@ -110,7 +118,8 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--timeout-s", type=POSITIVE_S, default=1800.0, help="wall-time limit")
     p.add_argument("--max-restarts", type=_number(int, 0, True, "an integer >= 0"),
                    default=MAX_RESTARTS,
-                   help="restarts of a crashed mapper, perception or planner (0: none)")
+                   help="restarts of a crashed recorder, mapper, perception or planner "
+                        "(0: none)")
     p.add_argument("--quiet", action="store_true", help="do not stream the services' logs")
     p.add_argument("--lrf-hz", type=POSITIVE_HZ, default=None,
                    help="simulated LRF rate override")
@@ -143,26 +152,51 @@ def port_open(port: int) -> bool:
 def service_argv(name: str, args: argparse.Namespace, out_dir: Path) -> list[str]:
     """The ``eis`` arguments that start service ``name`` for this mission."""
     common = ["service", name]
-    mission = ["--scenario", str(args.scenario)]
+    mission = ["--mission", mission_cli_arg(args, out_dir)]
     if name == "recorder":
         # the recording says how every service was started, so replays rebuild them
         services = {n: service_argv(n, args, out_dir)[2:] for n in schema.SERVICES
                     if n != "recorder"}
-        mission = {k: str(v) for k, v in vars(args).items() if k not in ("quiet",)}
+        mission = {k: str(v) for k, v in vars(args).items()
+                   if k not in ("quiet",) and not k.startswith("_")}
         return [*common, "-o", str(out_dir / "recording.mcap"),
                 "--metadata", f"eis.services={json.dumps(services)}",
                 "--metadata", f"eis.mission={json.dumps(mission)}"]
     if name == "robot_io":
-        argv = [*common, *mission, "--backend", args.backend, "--clock", args.clock]
+        # the simulator builds the scenario's world; a real robot's drivers need no file
+        world = ["--scenario", str(args.scenario)] if args.backend == "pybullet" else []
+        told = mission if args.mission is not None and args.backend == "pybullet" else []
+        argv = [*common, *world, *told, "--backend", args.backend, "--clock", args.clock]
         for flag, value in (("--seed", args.seed), ("--lrf-hz", args.lrf_hz),
                             ("--camera-walking-hz", args.camera_walking_hz)):
             argv += [flag, str(value)] if value is not None else []
         return argv
     if name == "planner":
-        argv = [*common, *mission, "--loss", args.loss, "--clock", args.clock,
-                "--planner", args.planner]
+        loss = ["--loss", args.loss] if args.loss is not None else []
+        argv = [*common, *mission, *loss, "--clock", args.clock, "--planner", args.planner]
         return argv + (["--t-limit", str(args.t_limit)] if args.t_limit is not None else [])
     return [*common, *mission]
+
+
+def mission_cli_arg(args: argparse.Namespace, out_dir: Path) -> str:
+    """What the services' ``--mission`` says: ``--mission``, else the scenario's mission file
+    (a shipped one by name, so recordings replay from any checkout); a scenario whose
+    mission is an inline table has it written to ``out_dir/mission.toml``. Checked once
+    (structure and files; a MissionError is the launcher's exit 2)."""
+    cached = getattr(args, "_mission_arg", None)
+    if cached is not None:
+        return cached
+    from services.mission.load import load_mission, mission_arg, scenario_mission
+    from services.mission.write import write_mission
+
+    m = load_mission(args.mission) if args.mission is not None else \
+        scenario_mission(args.scenario)
+    if m.source:
+        arg = mission_arg(m.source)
+    else:
+        arg = str(write_mission(m, out_dir / "mission.toml").resolve())
+    args._mission_arg = arg
+    return arg
 
 
 def default_out_dir() -> Path:
@@ -263,7 +297,8 @@ def run(args: argparse.Namespace) -> int:
                 if name == "recorder" and bus.wait_for_nodes(["recorder"], 30, stop):
                     dead = first_dead(procs)
                     return _failed(procs, dead or procs[-1], "the recorder did not come up")
-            log.info("stack up on %s; mission on %s, loss %s", endpoint, args.scenario, args.loss)
+            log.info("stack up on %s; mission %s (%s), loss %s", endpoint,
+                     mission_cli_arg(args, out_dir), args.backend, args.loss or "the mission's")
             if trust.creds is not None:
                 log.info("e-stop: eis estop on --auth %s", trust.creds.directory)
             latest: dict[str, object] = {}
@@ -288,7 +323,7 @@ def run(args: argparse.Namespace) -> int:
         if bad:
             log.warning("services exited with non-zero codes at stop: %s", bad)
         print(f"mission done: {summary.stop_reason}")  # type: ignore[attr-defined]
-        for path in [out_dir / "recording.mcap", *written]:
+        for path in [*recording_segments(out_dir / "recording.mcap"), *written]:
             print(f"wrote {path}")
         return 0
     finally:
@@ -306,7 +341,8 @@ def start_viewer(args: argparse.Namespace, trust: Trust, out: TextIO, reaper: Re
     if not args.view:
         return
     argv = ["service", schema.VIEWER, "--port", str(args.view_port),
-            "--scenario", str(args.scenario), "--loss", args.loss]
+            "--mission", mission_cli_arg(args, args.out or Path("."))]
+    argv += ["--loss", args.loss] if args.loss is not None else []
     argv += ["--t-limit", str(args.t_limit)] if args.t_limit is not None else []
     procs.append(ServiceProcess(schema.VIEWER, argv, env=trust.env(schema.VIEWER), out=out,
                                 reaper=reaper))
@@ -375,13 +411,17 @@ def _follow(
 
 
 class Supervisor:
-    """Restarts a crashed mapper, perception or planner (bounded, with backoff).
+    """Restarts a crashed recorder, mapper, perception or planner (bounded, with backoff).
 
-    The restarted process rebuilds its state from the mission's log before it rejoins
-    (``services.bus.node_runner.recover``); meanwhile the lockstep robot holds still
-    (robot_io's watchdog hold). robot_io is not restarted (a real robot's drivers are the
-    truth, and the simulator's state cannot be restored): its crash ends the mission with
-    the robot stopped, as does a service that crashed ``MAX_RESTARTS`` times.
+    A restarted mapper, perception or planner rebuilds its state from the mission's log
+    before it rejoins (``services.bus.node_runner.recover``); a restarted recorder continues
+    the recording in its next segment file (``recording.1.mcap``, ...), serves the log from
+    every segment and gets what it missed from the publishers' caches
+    (``services.recorder.node``). Meanwhile the lockstep robot holds still (robot_io's
+    watchdog hold, and its hold while the recorder is down). Each restart has
+    ``RECOVER_ENV`` set. robot_io is not restarted (a real robot's drivers are the truth, and
+    the simulator's state cannot be restored): its crash ends the mission with the robot
+    stopped, as does a service that crashed ``MAX_RESTARTS`` times.
     """
 
     def __init__(self, start: Callable[[str], ServiceProcess],
@@ -452,5 +492,14 @@ def _failed(
 def main(argv: list[str]) -> int:
     """Entry point of ``eis up``."""
     setup_logging("up")
+    args = parse_args(argv)
+    args.out = args.out or default_out_dir()
+    from services.mission.load import MissionError
+
+    try:
+        mission_cli_arg(args, args.out)
+    except MissionError as exc:  # a bad mission file: one line naming the key or file
+        print(f"eis up: {exc}", file=sys.stderr)
+        return 2
     codec.typestore()  # load message types once, before the stack starts
-    return run(parse_args(argv))
+    return run(args)

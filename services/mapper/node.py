@@ -7,7 +7,8 @@ Outputs: ``/map`` (nav_msgs/OccupancyGrid; header stamp = last integrated scan,
 moving) and ``/mapper/regions`` (eis_msgs/RegionArray at each action's end;
 ``last_scan_stamp`` = the same processed-up-to stamp).
 
-Prior knowledge: the room outline and the robot radius from the scenario. Each scan's pose is
+Prior knowledge: the room outline (or, for an unknown room, the square the LRF can reach from
+the start) and the robot radius from the mission file (``--mission``). Each scan's pose is
 the laser's pose on /tf at the scan's stamp (interpolated); a scan whose stamp /tf does not
 reach yet waits for it, and is dropped with one log line when /tf has passed its stamp
 without a pose for it (or the scan is far ahead of /tf: a bad stamp). Everything is a
@@ -36,6 +37,7 @@ from services.bus.node_runner import Output, ReactiveHandler, Rejections, servic
 from services.bus.tf_buffer import TfBuffer, TfLookupError
 from services.bus.zenoh_bus import Received
 from services.mapper.core.mapper_core import MapperConfig, MapperCore
+from services.mission.load import add_mission_args, mission_from_args
 
 log = logging.getLogger("mapper")
 
@@ -220,7 +222,7 @@ def _point(xy: Sequence[float]) -> Any:
 
 def parse_args(argv: list[str]) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="eis service mapper", description=__doc__.split("\n")[0])
-    p.add_argument("--scenario", default="paper_fig10", help="scenario: the room prior")
+    add_mission_args(p, default="paper_fig10")
     p.add_argument("--resolution-m", type=float, default=0.05, help="grid cell size")
     add_bus_args(p)
     return p.parse_args(argv)
@@ -228,12 +230,10 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
 
 def build_handler(argv: list[str]) -> MapperHandler:
     """A fresh mapper for these flags (also what ``eis replay`` builds)."""
-    from sim.scenario import load_scenario
-
     args = parse_args(argv)
-    scenario = load_scenario(args.scenario)
-    config = MapperConfig(resolution_m=args.resolution_m, robot_radius_m=scenario.robot.radius_m)
-    return MapperHandler(MapperCore(scenario.room.outline_m, config))
+    mission = mission_from_args(args)
+    config = MapperConfig(resolution_m=args.resolution_m, robot_radius_m=mission.robot.radius_m)
+    return MapperHandler(MapperCore(mission.mapping_outline_m(), config))
 
 
 def main(argv: list[str]) -> int:

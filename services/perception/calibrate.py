@@ -1,7 +1,8 @@
 """``eis calibrate``: build the appearance model from the simulator (paper Sec. III-A).
 
-Every class's box is rendered by the head camera (``sim.sensors.HeadCamera``, 640x480,
-TinyRenderer, the scenario's fixed tilt) over a grid of robot-to-object distances,
+Every class of a mission's catalog is rendered as a box wearing its reference images (the
+photos of its faces) by the head camera (``sim.sensors.HeadCamera``, 640x480, TinyRenderer,
+the mission's camera and fixed tilt) over a grid of robot-to-object distances,
 azimuths around the object and table heights; every render goes through the operational
 pipeline (colour detection -> ROI -> SIFT against the class's six references), and each
 surface's score is recorded with its ground-truth distance, relative angle
@@ -10,9 +11,13 @@ visible ones are fitted per class (``appearance.fit_class_model``). One PyBullet
 one "station" (a table and a box) per class and height, 30 m apart (beyond the far plane);
 the box's yaw is drawn per view (stratified grid).
 
-Usage: ``eis calibrate [--out FILE] [--scenario NAME] [--quick] [--data FILE.npz]
-[--from-data FILE.npz] [--seed N]``. The full grid (2016 views) takes ~4-5 min on 2 cores;
-``--from-data`` refits saved measurements (~30 s). Grid and fit: ``models/README.md``.
+Usage: ``eis calibrate [--mission FILE | --scenario NAME] [--out FILE] [--quick] [--data
+FILE.npz] [--from-data FILE.npz] [--seed N]``. With ``--mission`` the model is written beside
+the mission file (``appearance_model.json``, or ``--out``) and the mission's
+``appearance_model`` key is set to it; ``--scenario`` (default ``paper_fig10``) rebuilds the
+shipped model from that scenario's mission. The full grid (2016 views for three classes)
+takes ~4-5 min on 2 cores; ``--from-data`` refits saved measurements (~30 s). Grid and fit:
+``models/README.md``.
 """
 
 from __future__ import annotations
@@ -77,7 +82,9 @@ class View:
 
 def calibration_scenario(sizes_m: dict[str, Sequence[float]], heights_m: Sequence[float],
                          camera: dict | None = None):
-    """A long empty room with one table + box per (class, height), 30 m apart."""
+    """A long empty room with one table + box per (class, height), 30 m apart (the boxes'
+    images are the Renderer's references)."""
+    from services.mission.types import CameraSpec, CatalogClass, Mission, RobotSpec, Sensors
     from sim.scenario import parse_scenario
 
     furniture, objects = [], []
@@ -90,17 +97,19 @@ def calibration_scenario(sizes_m: dict[str, Sequence[float]], heights_m: Sequenc
                             "z_m": h, "yaw_rad": 0.0})
             k += 1
     x_max = STATION_SPACING_M * (k - 1) + 10.0
+    mission = Mission(
+        "calibration",
+        {n: CatalogClass(1.0, 1.0, tuple(float(v) for v in s))  # type: ignore[misc]
+         for n, s in sizes_m.items()},
+        robot=RobotSpec((-6.0, 6.0), 0.0, (-6.0, 6.0)),
+        sensors=Sensors(camera=CameraSpec(**dict(camera or {}))))
     return parse_scenario({
         "name": "calibration",
         "seed": 0,
         "room": {"outline_m": [[-10, -10], [x_max, -10], [x_max, 10], [-10, 10]]},
         "furniture": furniture,
         "objects": objects,
-        "robot": {"start_m": [-6.0, 6.0]},
-        "sensors": {"camera": dict(camera or {})},
-        "prior": {"classes": {n: {"value": 1.0, "expected_number": 1.0, "size_m": list(s)}
-                              for n, s in sizes_m.items()}},
-    })
+    }, mission=mission)
 
 
 def make_views(n_stations: int, ranges_m: Sequence[float], az_step_deg: float,
@@ -138,7 +147,7 @@ class Renderer:
         from sim.world import World
 
         self.scenario = calibration_scenario(sizes_m, heights_m, camera)
-        self.world = World(self.scenario)
+        self.world = World(self.scenario, textures=references)
         self.camera = HeadCamera(self.scenario.sensors.camera, self.world.client)
         info = self.camera.info
         self.intr = Intrinsics(info.fx, info.fy, info.cx, info.cy, info.width_px, info.height_px)
@@ -248,9 +257,14 @@ def measure_grid(sizes: dict[str, Sequence[float]], heights: Sequence[float],
 
 def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="eis calibrate", description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=DEFAULT_MODEL_PATH, help="model file to write")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="model file to write (default: beside --mission, else the shipped "
+                         "model)")
+    ap.add_argument("--mission", default=None,
+                    help="mission file whose catalog (classes, sizes, photos), camera and "
+                         "inlier threshold are calibrated; its appearance_model is set")
     ap.add_argument("--scenario", default="paper_fig10",
-                    help="scenario giving the classes, their sizes, the camera and threshold")
+                    help="without --mission: the scenario whose mission is calibrated")
     ap.add_argument("--quick", action="store_true", help="coarse grid (smoke test)")
     ap.add_argument("--data", type=Path, default=None, help="also save raw measurements (.npz)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the depth noise")
@@ -261,20 +275,32 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Render the grid, fit, write the model file; returns a process exit code."""
-    from sim.scenario import load_scenario
-    from sim.textures import face_textures
+    from services.mission.load import (
+        load_mission,
+        read_image,
+        reference_images,
+        scenario_mission,
+    )
 
     args = _parse(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     try:
-        scen = load_scenario(args.scenario)
+        scen = load_mission(args.mission) if args.mission is not None else \
+            scenario_mission(args.scenario)
+        for entry in scen.catalog.values():
+            for path in entry.faces.values():
+                read_image(path)
+        refs = reference_images(scen)
         if args.from_data is not None and not args.from_data.is_file():
             raise ValueError(f"--from-data: no such file {args.from_data}")
-    except ValueError as exc:  # ScenarioError is a ValueError
+    except ValueError as exc:  # MissionError is a ValueError
         log.error("eis calibrate: %s", exc)
         return 2
-    sizes = {k: tuple(c.size_m) for k, c in scen.classes.items()}
-    refs = {k: face_textures(k) for k in sizes}
+    out = args.out
+    if out is None:
+        out = DEFAULT_MODEL_PATH if args.mission is None else \
+            Path(scen.source).parent / "appearance_model.json"
+    sizes = {k: tuple(c.size_m) for k, c in scen.catalog.items()}
     cam = scen.sensors.camera
     cam_d = {"height_m": cam.height_m, "width_px": cam.width_px, "height_px": cam.height_px,
              "hfov_deg": cam.hfov_deg, "depth_noise_k": cam.depth_noise_k,
@@ -299,7 +325,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     meta = {
         "format_version": FORMAT_VERSION,
-        "scenario": scen.name,
+        "scenario": scen.name,  # the mission's name (the scenario's, for shipped ones)
         "grid": {"ranges_m": list(ranges), "azimuth_step_deg": az_step,
                  "table_heights_m": list(heights), "n_views": n_views},
         "camera": {**cam_d, "forward_m": CAMERA_FORWARD_M},
@@ -308,8 +334,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         "data": str(args.from_data or args.data or ""),
     }
     model = fit_model(data, sizes, scen.planner.inlier_threshold, meta)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    model.save(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    model.save(out)
     log.info("calibrate: %d views in %.0f s, fit %.0f s -> %s (%d bytes)", n_views, t_render,
-             time.perf_counter() - t0 - t_render, args.out, args.out.stat().st_size)
+             time.perf_counter() - t0 - t_render, out, out.stat().st_size)
+    if args.mission is not None:
+        from services.mission.catalog import set_appearance_model
+
+        set_appearance_model(Path(scen.source), out)
+        log.info("calibrate: %s now names it (appearance_model)", scen.source)
     return 0

@@ -9,8 +9,8 @@ up to it processed) and ``/perception/markers`` (visualization_msgs/MarkerArray)
 
 Every image feeds colour detection and the tracker; SIFT verification runs on the images of
 ``verify`` actions only (the paper's two observation actions: observe for the map and
-candidates, verify by local features). Prior knowledge: the object models (per-face
-textures) and sizes of the scenario's classes, and the shipped appearance model.
+candidates, verify by local features). Prior knowledge: the mission's catalog (per-face
+reference images and box sizes) and its appearance model (default: the shipped one).
 
 Acknowledgements are independent of each other: one still waiting for its last image never
 holds back a later one that is complete. A ``/robot/status`` (or image) stamped further
@@ -33,6 +33,13 @@ from services.bus.cli_args import add_bus_args
 from services.bus.node_runner import Output, ReactiveHandler, Rejections, service_main
 from services.bus.tf_buffer import TfBuffer, TfLookupError
 from services.bus.zenoh_bus import Received
+from services.mission.load import (
+    add_mission_args,
+    appearance_model,
+    check_mission,
+    mission_from_args,
+    reference_images,
+)
 from services.perception.core.camera import CameraPose, Intrinsics
 from services.perception.core.pipeline import PerceptionCore
 from services.perception.core.tracker import REJECTED, VERIFIED
@@ -291,21 +298,18 @@ def _marker(index: int, label: str, pos: np.ndarray, state: int, stamp_ns: int) 
 def parse_args(argv: list[str]) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="eis service perception",
                                 description=__doc__.split("\n")[0])
-    p.add_argument("--scenario", default="paper_fig10", help="scenario: the object models")
+    add_mission_args(p, default="paper_fig10")
     add_bus_args(p)
     return p.parse_args(argv)
 
 
 def build_handler(argv: list[str]) -> PerceptionHandler:
     """A fresh perception service for these flags (also what ``eis replay`` builds)."""
-    from sim.scenario import load_scenario
-    from sim.textures import face_textures
-
     args = parse_args(argv)
-    sc = load_scenario(args.scenario)
-    refs = {name: face_textures(name) for name in sc.classes}
-    sizes = {name: c.size_m for name, c in sc.classes.items()}
-    return PerceptionHandler(PerceptionCore(refs, sizes))
+    mission = check_mission(mission_from_args(args))
+    sizes = {name: c.size_m for name, c in mission.catalog.items()}
+    return PerceptionHandler(PerceptionCore(reference_images(mission), sizes,
+                                            model=appearance_model(mission)))
 
 
 def main(argv: list[str]) -> int:

@@ -5,9 +5,11 @@ Inputs: ``/map`` (travel times on it), ``/mapper/regions`` (unknown regions, ent
 Outputs: ``/robot/command`` (one action at a time, plus heartbeats), ``/planner/plan`` (each
 cycle's ordered groups with V, t, L, U), ``/planner/markers``, ``/summary`` (at the end).
 
-Prior knowledge and the parameters the paper leaves out come from the scenario's ``[prior]``
-and ``[planner]`` sections; ``--loss`` picks L1 (none), L2 (soft) or L3 (hard) and
-``--t-limit`` / ``--k-limit`` override the scenario's deadline. See ``executive.py``.
+Prior knowledge and the parameters the paper leaves out come from the mission file
+(``--mission``: its catalog, room prior, [robot] and [planner]; every key of [planner] that is
+a planner-core parameter goes to the core); ``--loss`` picks L1 (none), L2 (soft) or L3
+(hard) (default: the mission's) and ``--t-limit`` / ``--k-limit`` override its deadline.
+See ``executive.py``.
 ``--planner greedy`` runs the greedy baseline instead (nearest candidate, else nearest
 frontier, home when only the way home fits; ``greedy.py``) through the same protocol.
 
@@ -28,8 +30,9 @@ from services.bus import limits, schema
 from services.bus.cli_args import add_bus_args
 from services.bus.node_runner import Output, Rejections, service_main
 from services.bus.zenoh_bus import Received
-from services.perception.core.appearance import AppearanceModel
-from services.planner.core import ClassPrior, PlannerParams, make_loss
+from services.mission.load import add_mission_args, appearance_model, mission_from_args
+from services.mission.types import Mission as MissionFile
+from services.planner.core import ClassPrior, make_loss
 from services.planner.core.frontiers import FrontierParams
 from services.planner.core.motion import MotionModel, look_around_pans
 from services.planner.executive import Executive, Mission
@@ -71,39 +74,39 @@ class GreedyPlannerNode(MapCheck, GreedyExecutive):
     rejected: Rejections = field(default_factory=lambda: Rejections("planner"))
 
 
-def start_headings(sc) -> tuple[float, ...]:
+def start_headings(m: MissionFile) -> tuple[float, ...]:
     """The start look-around: ``[planner] look_around_pan_rad`` if given, else the headings
     whose images span ``look_around_deg`` (default 180: the room in front of its entrance)
     with the declared camera's field of view."""
-    extra = sc.planner.extra
-    if "look_around_pan_rad" in extra:
-        return tuple(float(p) for p in extra["look_around_pan_rad"])
-    sweep_rad = math.radians(float(extra.get("look_around_deg", 180.0)))
-    return look_around_pans(math.radians(sc.sensors.camera.hfov_deg), sweep_rad)
+    if m.planner.look_around_pan_rad is not None:
+        return tuple(m.planner.look_around_pan_rad)
+    sweep_rad = math.radians(m.planner.look_around_deg)
+    return look_around_pans(math.radians(m.sensors.camera.hfov_deg), sweep_rad)
 
 
-def look_rings(sc) -> tuple[float, ...]:
+def look_rings(m: MissionFile) -> tuple[float, ...]:
     """Entry-point rings of unlooked regions (``services.planner.core.unlooked``), from the
     declared camera: an object on the floor is in the image from ``near`` on, where the ray
     to its centre leaves the image's bottom edge; the rings stand 0.3 m and 1.0 m beyond
     (the head pans of an observe then span the region). () when ``[planner]
     unlooked_regions = false`` (the paper's LRF regions only)."""
-    if not bool(sc.planner.extra.get("unlooked_regions", True)):
+    if not m.planner.unlooked_regions:
         return ()
-    cam = sc.sensors.camera
+    cam = m.sensors.camera
     half_vfov = math.atan(math.tan(math.radians(cam.hfov_deg) / 2.0) * cam.height_px
                           / cam.width_px)
     down = max(-math.radians(cam.tilt_deg) + half_vfov, math.radians(5.0))
-    half_height = min(float(c.size_m[2]) for c in sc.classes.values()) / 2.0 \
-        if sc.classes else 0.175
+    half_height = min(float(c.size_m[2]) for c in m.catalog.values()) / 2.0 \
+        if m.catalog else 0.175
     near_m = max(cam.height_m - half_height, 0.0) / math.tan(down)
     return (near_m + 0.3, near_m + 1.0)
 
 
 def parse_args(argv: list[str]) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="eis service planner", description=__doc__.split("\n")[0])
-    p.add_argument("--scenario", default="paper_fig10", help="scenario: prior + parameters")
-    p.add_argument("--loss", default="none", help="none|soft|hard (or L1|L2|L3)")
+    add_mission_args(p, default="paper_fig10")
+    p.add_argument("--loss", default=None,
+                   help="none|soft|hard (or L1|L2|L3; default: the mission's [planner] loss)")
     p.add_argument("--t-limit", type=float, default=None, help="deadline t_limit in s")
     p.add_argument("--k-limit", type=float, default=None, help="soft-deadline k_limit")
     p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
@@ -118,45 +121,41 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
 
 def build_handler(argv: list[str]) -> Executive:
     """A fresh planner for these flags (also what ``eis replay`` builds)."""
-    from sim.scenario import load_scenario
-
     args = parse_args(argv)
-    sc = load_scenario(args.scenario)
+    sc = mission_from_args(args)
     pp = sc.planner
     t_limit = pp.t_limit_s if args.t_limit is None else args.t_limit
     k_limit = pp.k_limit if args.k_limit is None else args.k_limit
-    loss = make_loss(args.loss, t_limit, k_limit)
-    params = PlannerParams(v_robot_m_s=sc.robot.v_robot_m_s, t_verify_s=pp.t_verify_s,
-                           t_map_s=pp.t_map_s, k_area=pp.k_area,
-                           discount_found_objects=bool(pp.extra.get("discount_found_objects",
-                                                                    True)),
-                           early_value_order=bool(pp.extra.get("early_value_order", True)))
+    loss_name = pp.loss if args.loss is None else args.loss
+    loss = make_loss(loss_name, t_limit, k_limit)
+    # every planner-core key of [planner] (the core's defaults for the rest)
+    params = pp.core_params(sc.robot.v_robot_m_s)
     charge = args.planning_charge_s
     if charge is None:
         charge = LOCKSTEP_PLANNING_CHARGE_S if args.clock == "lockstep" else 0.0
     classes = {name: ClassPrior(c.value, c.expected_number, pp.max_recognisable_range_m)
                for name, c in sc.classes.items()}
     # the robot's declared motion limits and dwells: the same values robot_io's backend is
-    # configured with (scenario [robot] and t_verify_s), so estimates include every turn
+    # configured with (the mission's [robot] and t_verify_s), so estimates include every turn
     motion = MotionModel(sc.robot.v_robot_m_s, sc.robot.yaw_rate_rad_s, sc.robot.capture_s,
                          pp.t_verify_s)
-    mission = Mission(params, loss, args.loss, tuple(sc.robot.goal_m), sc.name, charge,
-                      hard_deadline=args.loss.lower() in ("hard", "l3"), motion=motion,
+    mission = Mission(params, loss, loss_name, tuple(sc.robot.goal_m), sc.name, charge,
+                      hard_deadline=loss_name.lower() in ("hard", "l3"), motion=motion,
                       look_around_pan_rad=start_headings(sc))
     # walked paths keep the robot's refuse radius (plus a cell, the map's resolution error)
     # from unknown space, where a wall the LRF has not seen may stand
     world = WorldModel(sc.robot.radius_m, sc.sensors.camera.height_m, classes,
-                       AppearanceModel.load(),
+                       appearance_model(sc),
                        unknown_clearance_m=sc.robot.refuse_radius_m + UNKNOWN_CELL_M,
                        look_rings_m=look_rings(sc),
-                       room_outline_m=tuple((float(x), float(y)) for x, y in sc.room.outline_m),
+                       room_outline_m=sc.room_outline_m or (),
                        refuse_radius_m=sc.robot.refuse_radius_m)
     if args.planner == "greedy":
         # explore_lite-style: a frontier at least one robot diameter long; an observed or
         # refused goal blacklists the frontier cells within that distance
         diameter_m = 2.0 * sc.robot.radius_m
         fp = FrontierParams(min_size_m=diameter_m, blacklist_radius_m=diameter_m)
-        outline = tuple((float(x), float(y)) for x, y in sc.room.outline_m)
+        outline = sc.mapping_outline_m()  # an unknown room: the square the mapper maps
         return GreedyPlannerNode(mission, world, room_outline_m=outline, frontier_params=fp)
     return PlannerNode(mission, world)
 

@@ -1,9 +1,10 @@
 """`eis plan SCENARIO --loss L`: offline order planning on a scenario's known state.
 
-Loads the scenario (``sim.scenario.load_scenario``; the raw TOML if that module is missing),
-builds the known state from ``[known]`` (candidates with a uniform orientation belief,
-regions), ``[robot]``, ``[prior]`` and ``[planner]``, and prints a table shaped like the
-paper's Table II (each plan: V, loss under L1/L2/L3, U under each) and the plan chosen per loss.
+Loads the scenario (``sim.scenario.load_scenario``: its world, for travel times, and its
+mission), builds the known state from ``[known]`` (candidates with a uniform orientation
+belief, regions) and the mission's catalog, [robot] and [planner], and prints a table shaped
+like the paper's Table II (each plan: V, loss under L1/L2/L3, U under each) and the plan
+chosen per loss.
 
 Travel times: ``--travel euclid`` (default) = straight lines / v_robot inside the room outline,
 viewpoints inside the outline margin or in furniture (grown by the robot radius) unreachable;
@@ -19,9 +20,6 @@ import itertools
 import json
 import math
 import sys
-import tomllib
-from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 from matplotlib.path import Path as MplPath
@@ -44,9 +42,6 @@ from .core.search import solve_order
 from .core.travel import grid_travel_time_fn, room_travel_time_fn
 from .core.values import polygon_area_m2
 
-_PARAM_EXTRAS = ("ring_fractions", "t_mov_between_objects_s", "eps_s", "max_nodes",
-                 "consistent_entries", "discount_found_objects")
-
 
 @dataclasses.dataclass
 class OfflineSetup:
@@ -63,44 +58,10 @@ class OfflineSetup:
 
 
 def _load(name: str):
-    """The scenario object (sim.scenario), or a namespace built from the raw TOML."""
-    try:
-        from sim.scenario import load_scenario
-    except ImportError:
-        load_scenario = None
-    if load_scenario is not None:
-        return load_scenario(name)
-    path = Path(name)
-    if not path.suffix:
-        path = Path(__file__).resolve().parents[2] / "sim" / "scenarios" / f"{name}.toml"
-    d = tomllib.loads(path.read_text(encoding="utf-8"))
-    ns = SimpleNamespace
-    pl = dict(d.get("planner", {}))
-    known = d.get("known", {})
-    robot = d["robot"]
-    return ns(
-        name=d.get("name", path.stem),
-        room=ns(outline_m=tuple(map(tuple, d["room"]["outline_m"]))),
-        walls=tuple(ns(from_m=w["from_m"], to_m=w["to_m"], thickness_m=w.get("thickness_m", 0.1))
-                    for w in d.get("walls", [])),
-        furniture=tuple(ns(center_m=f["center_m"], size_m=f["size_m"],
-                           yaw_rad=f.get("yaw_rad", 0.0)) for f in d.get("furniture", [])),
-        robot=ns(start_m=tuple(robot["start_m"]), goal_m=tuple(robot.get("goal_m",
-                                                                         robot["start_m"])),
-                 v_robot_m_s=robot.get("v_robot_m_s", 0.25), radius_m=robot.get("radius_m", 0.3)),
-        classes={k: ns(value=v["value"], expected_number=v["expected_number"])
-                 for k, v in d["prior"]["classes"].items()},
-        planner=ns(t_verify_s=pl.pop("t_verify_s", 3.0), t_map_s=pl.pop("t_map_s", 10.0),
-                   k_area=pl.pop("k_area", 185.0), k_limit=pl.pop("k_limit", 0.01),
-                   t_limit_s=pl.pop("t_limit_s", 60.0),
-                   max_recognisable_range_m=pl.pop("max_recognisable_range_m", 3.0), extra=pl),
-        known=ns(candidates=tuple(ns(id=c["id"], class_name=c["class"],
-                                     position_m=tuple(c["position_m"]))
-                                  for c in known.get("candidates", [])),
-                 regions=tuple(ns(id=r["id"], polygon_m=tuple(map(tuple, r["polygon_m"])),
-                                  entry_points_m=tuple(map(tuple, r.get("entry_points_m", []))))
-                               for r in known.get("regions", []))),
-    )
+    """The scenario (sim.scenario: this is a tool of the simulator's scenarios)."""
+    from sim.scenario import load_scenario
+
+    return load_scenario(name)
 
 
 def _box_corners(f) -> np.ndarray:
@@ -134,15 +95,10 @@ def setup_from_scenario(name: str, travel: str = "euclid") -> OfflineSetup:
     """Planner inputs for a scenario's [known] state (see the module docstring)."""
     sc = _load(name)
     pl = sc.planner
-    extra = dict(getattr(pl, "extra", {}) or {})
     r_max = float(pl.max_recognisable_range_m)
     classes = {k: ClassPrior(float(c.value), float(c.expected_number), r_max)
                for k, c in sc.classes.items()}
-    kw = {k: extra[k] for k in _PARAM_EXTRAS if k in extra}
-    if "ring_fractions" in kw:
-        kw["ring_fractions"] = tuple(float(x) for x in kw["ring_fractions"])
-    params = PlannerParams(v_robot_m_s=float(sc.robot.v_robot_m_s), t_verify_s=float(pl.t_verify_s),
-                           t_map_s=float(pl.t_map_s), k_area=float(pl.k_area), **kw)
+    params = pl.core_params(float(sc.robot.v_robot_m_s))
     known = sc.known
     cands = tuple(Candidate(c.id, c.class_name, tuple(c.position_m))
                   for c in (known.candidates if known else ()))

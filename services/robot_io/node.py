@@ -16,7 +16,8 @@ SIGTERM). The watchdog halts a running action when neither a command nor a heart
 arrived for ``--watchdog-s`` of wall time; with the simulator in lockstep it first holds the
 robot still, its clock stopped, for up to ``LOCKSTEP_HOLD_S`` (a crashed planner that
 ``eis up`` restarts finds the action where it was, so the mission ends as if nothing
-happened). Clock modes (ARCHITECTURE.md): ``lockstep`` runs
+happened); it holds likewise while the recorder it has seen is down, so the restarted recorder
+misses nothing. Clock modes (ARCHITECTURE.md): ``lockstep`` runs
 actions as fast as the machine allows, time advancing only through them; ``realtime`` paces
 sim time to wall time times ``--rate``.
 """
@@ -36,7 +37,7 @@ import numpy as np
 from services.bus import limits, schema
 from services.bus.cli_args import add_bus_args, bus_config
 from services.bus.lifecycle import setup_logging, stop_on_signals
-from services.bus.node_runner import Output, Rejections
+from services.bus.node_runner import Output, RecorderWatch, Rejections
 from services.bus.zenoh_bus import Bus, BusConfig, Inbox, Received
 from services.robot_io import messages
 from services.robot_io.backend import (
@@ -148,11 +149,27 @@ class RobotIo:
         self.rejected = Rejections("robot_io")
         # lockstep: how long a silent planner holds the robot before the watchdog fails it
         self.hold_s = hold_s
+        # lockstep: a recorder that went down holds the robot too (the log must miss nothing)
+        self.recorder = RecorderWatch(bus) if hold_s > 0 else None
 
     # --- publishing -------------------------------------------------------------------
     def publish(self, outputs: Iterable[Output]) -> None:
+        self._await_recorder()
         for out in outputs:
             self.bus.publish(out.topic, out.msg)
+
+    def _await_recorder(self) -> None:
+        """Lockstep: while the recorder is down (``eis up`` restarts it) hold the robot still,
+        its clock stopped, for up to ``hold_s``; what was sent before this noticed, its new
+        life gets from the publishers' caches (``services.bus.mission_log``)."""
+        if self.recorder is None or not self.recorder.down():
+            return
+        log.warning("the recorder is down: holding the robot until it is back (up to %.0f s)",
+                    self.hold_s)
+        if self.recorder.wait(self.hold_s, self.stop):
+            log.info("the recorder is back: going on")
+        elif not self.stop.is_set():
+            log.error("no recorder after %.0f s: going on unrecorded", self.hold_s)
 
     def emit(
         self, events: Iterable[SensorEvent], interrupt: _Interrupt | None = None
@@ -344,7 +361,8 @@ def make_backend(args: argparse.Namespace) -> Backend:
         from services.robot_io.pybullet_backend import PyBulletBackend
 
         return PyBulletBackend.from_scenario(args.scenario, seed=args.seed, lrf_hz=args.lrf_hz,
-                                             camera_walking_hz=args.camera_walking_hz)
+                                             camera_walking_hz=args.camera_walking_hz,
+                                             mission=args.mission)
     from services.robot_io.ros2_backend import Ros2Backend
 
     return Ros2Backend.from_env(args)
@@ -353,7 +371,11 @@ def make_backend(args: argparse.Namespace) -> Backend:
 def parse_args(argv: list[str]) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="eis service robot_io", description=__doc__.split("\n")[0])
     p.add_argument("--backend", choices=("pybullet", "ros2"), default="pybullet")
-    p.add_argument("--scenario", default="paper_fig10", help="scenario name or TOML path")
+    p.add_argument("--scenario", default="paper_fig10",
+                   help="pybullet: the scenario (name or TOML path) whose world is simulated")
+    p.add_argument("--mission", default=None,
+                   help="pybullet: a mission file told instead of the scenario's (the simulated "
+                        "robot and catalog are its)")
     p.add_argument("--seed", type=int, default=None, help="noise seed (default: scenario's)")
     p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
     p.add_argument("--rate", type=float, default=1.0, help="realtime: sim s per wall s")

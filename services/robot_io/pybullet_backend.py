@@ -27,6 +27,7 @@ import numpy as np
 
 from services.bus.stamps import seconds_to_ns
 from services.bus.tf_buffer import Pose2D
+from services.mission.load import load_mission
 from services.robot_io.backend import (
     Backend,
     CameraEvent,
@@ -38,7 +39,7 @@ from services.robot_io.backend import (
     SensorEvent,
 )
 from sim.robot import PathRefused, RobotState, SimRobot
-from sim.scenario import Scenario, load_scenario
+from sim.scenario import Scenario, load_scenario, tell_mission
 from sim.sensors import CAMERA_FORWARD_M
 from sim.world import World
 
@@ -98,10 +99,15 @@ class PyBulletBackend(Backend):
     @classmethod
     def from_scenario(cls, name_or_path: str, seed: int | None = None, *,
                       lrf_hz: float | None = None,
-                      camera_walking_hz: float | None = None) -> PyBulletBackend:
-        """A backend for a scenario (seed defaults to the scenario's); the sensor rates can
-        be overridden (e.g. lower rates for small golden recordings)."""
+                      camera_walking_hz: float | None = None,
+                      mission: str | None = None) -> PyBulletBackend:
+        """A backend for a scenario (seed defaults to the scenario's); ``mission`` (a file or
+        shipped name) replaces the scenario's (the simulator builds the robot and catalog it
+        describes); the sensor rates can be overridden (e.g. lower rates for small golden
+        recordings)."""
         scenario = load_scenario(name_or_path)
+        if mission is not None:
+            scenario = tell_mission(scenario, load_mission(mission))
         sensors = scenario.sensors
         if lrf_hz is not None:
             if not (math.isfinite(lrf_hz) and lrf_hz > 0):
@@ -112,7 +118,7 @@ class PyBulletBackend(Backend):
                 raise ValueError(f"camera_walking_hz must be >= 0, got {camera_walking_hz}")
             sensors = replace(sensors, camera=replace(sensors.camera,
                                                       rate_walking_hz=camera_walking_hz))
-        scenario = replace(scenario, sensors=sensors)
+        scenario = scenario.with_mission(sensors=sensors)
         return cls(scenario, scenario.seed if seed is None else seed)
 
     # -- time and events ---------------------------------------------------------------

@@ -38,6 +38,7 @@ from services.bus import codec, schema, stamps
 from services.bus.cli_args import add_bus_args, bus_config
 from services.bus.lifecycle import setup_logging, stop_on_signals
 from services.bus.zenoh_bus import Bus, Received
+from services.mission.load import add_mission_args, mission_from_args
 from services.viewer.derived import DEADLINE_SCHEMA, Deadline, RobotPath, plan_markers
 
 log = logging.getLogger("viewer")
@@ -171,13 +172,11 @@ def _safely(viewer: Viewer, event: Received | _Resend, server: Any) -> None:
 
 
 def t_limit_of(args: argparse.Namespace) -> float:
-    """The deadline the planner plans against: ``--t-limit`` or the scenario's (as the
+    """The deadline the planner plans against: ``--t-limit`` or the mission's (as the
     planner resolves it, ``services/planner/node.py``)."""
     if args.t_limit is not None:
         return float(args.t_limit)
-    from sim.scenario import load_scenario
-
-    return float(load_scenario(args.scenario).planner.t_limit_s)
+    return float(mission_from_args(args).planner.t_limit_s)
 
 
 def parse_args(argv: list[str]) -> argparse.Namespace:
@@ -186,9 +185,10 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--host", default="127.0.0.1",
                    help="address the Foxglove WebSocket server binds (compose: 0.0.0.0)")
     p.add_argument("--port", type=int, default=DEFAULT_PORT, help="its port (0: any free)")
-    p.add_argument("--scenario", default="paper_fig10", help="scenario (its t_limit)")
+    add_mission_args(p, default="paper_fig10")
     p.add_argument("--t-limit", type=float, default=None, help="deadline t_limit in s")
-    p.add_argument("--loss", default="none", help="the mission's loss, until a plan names it")
+    p.add_argument("--loss", default=None,
+                   help="the mission's loss, until a plan names it (default: the mission's)")
     add_bus_args(p)
     return p.parse_args(argv)
 
@@ -224,8 +224,9 @@ def main(argv: list[str]) -> int:
     setup_logging(NAME)
     stop = stop_on_signals()
     try:
-        viewer = Viewer(t_limit_of(args), args.loss)
-    except Exception as exc:  # a bad scenario: one line, exit 1
+        loss = args.loss if args.loss is not None else mission_from_args(args).planner.loss
+        viewer = Viewer(t_limit_of(args), loss)
+    except Exception as exc:  # a bad mission: one line, exit 1
         log.error("cannot start: %s", exc)
         return 1
     try:

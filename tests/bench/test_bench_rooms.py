@@ -153,3 +153,20 @@ def test_crashed_run_is_a_row_with_the_reason(local_sweep: tuple[Path, str], tmp
     row = run_job(_job(local_sweep, tmp_path, planner="nosuch"))
     assert (row["status"], row["utility"]) == ("crashed", 0.0)
     assert "exit code 2" in row["error"] and "nosuch" in row["error"]
+
+
+def test_a_run_with_a_random_kill_ends_as_the_undisturbed_one(local_sweep: tuple[Path, str],
+                                                              tmp_path: Path) -> None:
+    """--kill-random: the room's seed picks the service and the moment; eis up restarts it
+    and the lockstep mission scores as the same room's undisturbed run."""
+    from services.bench.run import kill_plan
+
+    job = _job(local_sweep, tmp_path, kill_random=True)
+    row = run_job(job)
+    undisturbed = next(r for r in report.read_csv(local_sweep[0] / "results.csv")
+                       if r["room"] == job.room and r["planner"] == "eis")
+    assert row["status"] == "ok", row["error"]
+    assert row["killed"] == kill_plan(job.seed).service and row["kill_at"]
+    assert row["restarts"] == 1 and not math.isnan(row["serving_after_s"])  # it came back
+    for key in ("verified", "total_time_s", "utility", "ghosts", "stop_reason"):
+        assert str(row[key]) == undisturbed[key] or _close(undisturbed[key], row[key]), key

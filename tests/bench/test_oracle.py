@@ -47,10 +47,12 @@ def room(w: float, h: float, objects: dict[str, tuple[float, float, str]],
                       for x, y, _ in objects.values()],
         "objects": [{"id": k, "class": c, "position_m": [x, y], "z_m": 0.7, "yaw_rad": 0.3}
                     for k, (x, y, c) in objects.items()],
-        "robot": {"start_m": list(start), "goal_m": list(goal or start), "start_yaw_rad": 0.0,
-                  "v_robot_m_s": v_m_s},
-        "prior": {"classes": CLASSES},
-        "planner": {"t_verify_s": 4.0, "k_limit": 0.5, "max_recognisable_range_m": range_m},
+        "mission": {
+            "catalog": {c: {**v, "faces": f"catalog/paper/{c}"} for c, v in CLASSES.items()},
+            "robot": {"start_m": list(start), "goal_m": list(goal or start),
+                      "start_yaw_rad": 0.0, "v_robot_m_s": v_m_s},
+            "planner": {"t_verify_s": 4.0, "k_limit": 0.5, "max_recognisable_range_m": range_m},
+        },
     })
 
 

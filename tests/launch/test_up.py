@@ -11,11 +11,15 @@ from pathlib import Path
 
 from services.bus.schema import SERVICES
 from services.launch.up import parse_args, service_argv
+from services.mission.load import MISSION_DIR
 
 
 def test_a_dying_service_stops_the_stack(tmp_path: Path) -> None:
+    # a good mission (the launcher checks it first: a bad one is exit 2) in a broken world,
+    # which only the simulator (robot_io) reads
     bad = tmp_path / "broken.toml"
-    bad.write_text("name = 'broken'\n[room]\noutline_m = [[0, 0], [1, 0]]\n")
+    bad.write_text(f"name = 'broken'\nmission = '{MISSION_DIR / 'paper_fig10.toml'}'\n"
+                   "[room]\noutline_m = [[0, 0], [1, 0]]\n")
     t0 = time.monotonic()
     out = subprocess.run(
         [sys.executable, "-m", "services.cli", "up", "--port", "0", "--quiet",

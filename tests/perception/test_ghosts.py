@@ -165,9 +165,11 @@ def ghost_scenario():
             {"id": "fB", "class": "B", "position_m": list(F_BOX_B), "z_m": 0.0,
              "yaw_rad": 0.2},
         ],
-        "robot": {"start_m": [0.5, 0.5], "start_yaw_rad": 0.0},
-        "prior": {"classes": {k: {"value": 10.0, "expected_number": 1.0, "size_m": list(v)}
-                              for k, v in SIZES_M.items()}},
+        "mission": {
+            "robot": {"start_m": [0.5, 0.5], "start_yaw_rad": 0.0},
+            "catalog": {k: {"value": 10.0, "expected_number": 1.0, "size_m": list(v),
+                            "faces": f"catalog/paper/{k}"} for k, v in SIZES_M.items()},
+        },
     })
 
 

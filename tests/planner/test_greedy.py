@@ -58,8 +58,9 @@ def _timed_scenario() -> str:
     """paper_fig10 with the timing these tests' numbers were worked out for (a 6 s
     verification dwell, 0.5 s per observation image), whatever paper_fig10 is tuned to."""
     sc = load_scenario("paper_fig10")
-    sc = dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, t_verify_s=6.0),
-                             robot=dataclasses.replace(sc.robot, capture_s=0.5))
+    sc = sc.with_mission(
+        planner=dataclasses.replace(sc.planner, core={**sc.planner.core, "t_verify_s": 6.0}),
+        robot=dataclasses.replace(sc.robot, capture_s=0.5))
     path = Path(tempfile.mkdtemp(prefix="greedy_")) / "fig10_timed.toml"
     return str(write_scenario(sc, path))
 

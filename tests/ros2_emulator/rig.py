@@ -15,7 +15,7 @@ from services.bus.zenoh_bus import Bus, BusConfig
 from tests.conftest import free_tcp_port
 from tests.ros2_emulator.client import Watch
 
-ROOM_SCENARIO = str(Path(__file__).with_name("emulator_room.toml"))
+ROOM_MISSION = str(Path(__file__).with_name("room_mission.toml"))
 # robot side on domain 1 (ours stays on 0), fast limits so that tests are short
 TEST_ENV = {
     "EIS_ROS2_DOMAIN": "1",
@@ -59,8 +59,8 @@ class Rig:
         self.start("robot_io", "services.cli", "service", "robot_io", "--backend", "ros2",
                    "--watchdog-s", str(watchdog_s), *robot_io_args)
         if mapper:
-            self.start("mapper", "services.cli", "service", "mapper", "--scenario",
-                       ROOM_SCENARIO)
+            self.start("mapper", "services.cli", "service", "mapper", "--mission",
+                       ROOM_MISSION)
         if wait:
             nodes = ["robot_io", "mapper"] if mapper else ["robot_io"]
             missing = self.watch.bus.wait_for_nodes(nodes, 40.0)

@@ -112,7 +112,7 @@ def _run(seed: int, drift: float = 0.0):
     if drift:
         from dataclasses import replace
 
-        s = replace(s, sensors=replace(s.sensors, odometry=replace(s.sensors.odometry,
+        s = s.with_mission(sensors=replace(s.sensors, odometry=replace(s.sensors.odometry,
                                                                    drift_sigma_per_m=drift)))
     with World(s) as w:
         r = SimRobot(w, np.random.default_rng(seed))

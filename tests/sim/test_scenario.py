@@ -16,10 +16,14 @@ from sim.scenario import (
     parse_scenario,
     resolve_scenario_path,
 )
+from sim.scenario_io import scenario_to_dict
 
 
 def _raw(name: str = "paper_fig10") -> dict:
-    return tomllib.loads((SCENARIO_DIR / f"{name}.toml").read_text())
+    """The scenario file as a dict, its mission inline (paths relative to sim/scenarios)."""
+    d = tomllib.loads((SCENARIO_DIR / f"{name}.toml").read_text())
+    d["mission"] = scenario_to_dict(load_scenario(name))["mission"]
+    return d
 
 
 def test_all_shipped_scenarios_load():
@@ -116,16 +120,19 @@ def _mutated(path: list, value, name: str = "paper_fig10") -> dict:
         (["objects", 0, "position_m"], [9.0, 4.0], "objects[0].position_m"),  # outside
         (["objects", 0, "z_m"], 1.2, "objects[0].z_m"),  # floating
         (["objects", 0, "z_m"], -1.0, "objects[0].z_m"),
-        (["robot", "start_m"], [4.1, 4.0], "robot.start_m"),  # in a wall
-        (["robot", "start_m"], [3.9, 0.7], "robot.start_m"),  # in a table
-        (["robot", "v_robot_m_s"], 0.0, "robot.v_robot_m_s"),
-        (["robot", "v_robot_m_s"], "fast", "robot.v_robot_m_s"),
-        (["sensors", "lrf", "range_min_m"], 20.0, "sensors.lrf.range_min_m"),
-        (["sensors", "camera", "width_px"], 2.5, "sensors.camera.width_px"),
-        (["prior", "classes", "A", "size_m"], [0.4, 0.0, 0.4], "prior.classes.A.size_m[1]"),
+        (["mission", "robot", "start_m"], [4.1, 4.0], "mission.robot.start_m"),  # in a wall
+        (["mission", "robot", "start_m"], [3.9, 0.7], "mission.robot.start_m"),  # in a table
+        (["mission", "robot", "v_robot_m_s"], 0.0, "mission.robot.v_robot_m_s"),
+        (["mission", "robot", "v_robot_m_s"], "fast", "mission.robot.v_robot_m_s"),
+        (["mission", "sensors", "lrf", "range_min_m"], 20.0, "mission.sensors.lrf.range_min_m"),
+        (["mission", "sensors", "camera", "width_px"], 2.5, "mission.sensors.camera.width_px"),
+        (["mission", "catalog", "A", "size_m"], [0.4, 0.0, 0.4], "mission.catalog.A.size_m[1]"),
         (["walls", 0, "to_m"], [4.1, 3.1], "walls[0]"),  # zero length
         (["furniture", 0, "center_m"], [6.9, 4.9], "furniture[0].center_m"),
-        (["planner", "k_area"], float("inf"), "planner.k_area"),
+        (["mission", "planner", "k_area"], float("inf"), "mission.planner.k_area"),
+        (["mission", "planner", "lead_knob"], 1.0, "mission.planner.lead_knob"),  # unknown key
+        (["mission", "catalog", "A", "faces"], "no/such/folder", "mission.catalog.A.faces"),
+        (["walls", 0, "colour"], "red", "walls[0].colour"),  # unknown key
     ],
 )
 def test_bad_values_name_the_key(path, value, key):

@@ -59,7 +59,7 @@ def test_shipped_scenarios_round_trip(name, tmp_path):
     s = load_scenario(name)
     back = _round_trip(s, tmp_path)
     assert dataclasses.replace(back, source="") == dataclasses.replace(s, source="")
-    assert back.known == s.known and back.planner.extra == s.planner.extra
+    assert back.known == s.known and back.planner == s.planner and back.mission == s.mission
 
 
 def test_generated_rooms_round_trip(rooms, tmp_path):
@@ -67,16 +67,20 @@ def test_generated_rooms_round_trip(rooms, tmp_path):
         assert dataclasses.replace(_round_trip(s, tmp_path), source="") == s
 
 
-def test_round_trip_keeps_extra_known_and_odd_floats(tmp_path):
+def test_round_trip_keeps_core_planner_keys_known_and_odd_floats(tmp_path):
     data = scenario_to_dict(load_scenario("paper_fig7b"))
-    data["planner"]["lead_knob"] = {"alpha": 0.1 + 0.2, "steps": [1, 2, 3]}
-    data["robot"]["v_robot_m_s"] = 1.0 / 3.0
-    data["sensors"]["camera"]["supersample"] = 2
+    mission = data["mission"]
+    mission["planner"] |= {"eps_s": 0.1 + 0.2, "ring_fractions": [0.3, 0.6, 1.0],
+                           "max_nodes": 500}
+    mission["robot"]["v_robot_m_s"] = 1.0 / 3.0
+    mission["sensors"]["camera"]["supersample"] = 2
     s = parse_scenario(data)
     back = _round_trip(s, tmp_path)
     assert dataclasses.replace(back, source="") == s
-    assert back.planner.extra["lead_knob"]["alpha"] == 0.1 + 0.2
+    assert back.planner.core["eps_s"] == 0.1 + 0.2
+    assert back.planner.core_params(1.0).ring_fractions == (0.3, 0.6, 1.0)
     assert back.robot.v_robot_m_s == 1.0 / 3.0
+    assert (tmp_path / "missions" / f"{s.name}.toml").is_file()  # world + mission file
 
 
 def test_dump_writes_header_comments_and_inline_points():
