@@ -4,7 +4,6 @@ parameters, files round-trip, and no service process loads the simulator."""
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import subprocess
 import sys
@@ -23,6 +22,7 @@ from services.mission.load import (
 from services.mission.types import CORE_PLANNER_KEYS
 from services.mission.write import write_mission
 from services.planner.core.types import PlannerParams
+from tests.toml_edit import with_key
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -62,15 +62,7 @@ def _eis(*args: str) -> subprocess.CompletedProcess[str]:
                                              "valid integer"),
 ])
 def test_bad_mission_files_are_one_line_naming_the_key(tmp_path, path, value, expected):
-    data = copy.deepcopy(_fig10())
-    node = data
-    for k in path[:-1]:
-        node = node[k]
-    if value is KeyError:
-        del node[path[-1]]
-    else:
-        node[path[-1]] = value
-    file = _write(tmp_path, data)
+    file = _write(tmp_path, with_key(_fig10(), path, value))
     with pytest.raises(MissionError) as info:
         load_mission(file)
     assert str(info.value).startswith(f"{file}: {expected}"), str(info.value)

@@ -192,8 +192,7 @@ class WorldModel:
         self.refused_m.append(((float(a_xy[0]), float(a_xy[1])),
                                (float(b_xy[0]), float(b_xy[1])),
                                (float(robot_xy[0]), float(robot_xy[1]))))
-        self._field = self._safe_field = None
-        self._blocking = self._unlooked = None
+        self._field = self._safe_field = self._unlooked = None  # sight lines are unchanged
 
     def _refused_mask(self, occ: OccupancyMap) -> np.ndarray | None:
         """Cells within ``refuse_radius_m`` of a refused segment (None if there is none)."""

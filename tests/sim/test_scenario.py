@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import math
 import tomllib
 
@@ -17,6 +16,7 @@ from sim.scenario import (
     resolve_scenario_path,
 )
 from sim.scenario_io import scenario_to_dict
+from tests.toml_edit import with_key
 
 
 def _raw(name: str = "paper_fig10") -> dict:
@@ -94,15 +94,7 @@ def test_fig7_known_sections():
 
 
 def _mutated(path: list, value, name: str = "paper_fig10") -> dict:
-    d = copy.deepcopy(_raw(name))
-    node = d
-    for k in path[:-1]:
-        node = node[k]
-    if value is KeyError:
-        del node[path[-1]]
-    else:
-        node[path[-1]] = value
-    return d
+    return with_key(_raw(name), path, value)
 
 
 @pytest.mark.parametrize(
