@@ -166,6 +166,7 @@ class Executive:
     time_ratio: float = 1.0
     region_obs: RegionObservation | None = None
     refused_entries: list[tuple[float, float]] = field(default_factory=list)
+    deadline_dropped: set[str] = field(default_factory=set)  # groups the guard refused
     finishing: str = ""
     finished: bool = False
     home_known: set[str] | None = None  # open candidates when the robot was sent home
@@ -379,6 +380,7 @@ class Executive:
         self.queue.clear()
         self.region_obs = None
         self._exclude(step.group_id, why)
+        self.deadline_dropped.add(step.group_id)
         return self._send(Step("observe", {"pan_rad": [0.0]}, group_id="replan"))
 
     def _deadline_problem(self, steps: Sequence[Step], charge: bool) -> str:
@@ -537,8 +539,9 @@ class Executive:
 
     def _why_home(self, plan: Plan) -> str:
         """Why a plan with no group sends the robot home: nothing worth observing is left,
-        or (under a deadline) what is left is worth something but does not fit."""
-        left = sorted(g.id for g in plan.groups if g.value > 0.0)
+        or (under a deadline) what is left is worth something but does not fit (in the plan,
+        or by the hard-deadline guard's own estimate)."""
+        left = sorted({g.id for g in plan.groups if g.value > 0.0} | self.deadline_dropped)
         if not left:
             return "nothing left worth observing"
         kind = self.mission.loss.kind
@@ -552,9 +555,10 @@ class Executive:
     def _planning_params(self) -> PlannerParams:
         """The parameters planning uses: the declared ones plus what the motion model says
         every leg, verification and observation costs in turning (heading unknown when
-        planning: a quarter turn), times the learned margin."""
+        planning: a quarter turn), times the learned margin, and the planning cycle that
+        follows every group (``replan_s``: the charge a lockstep clock takes per cycle)."""
         m, scale = self.mission, self._scale()
-        p = m.params
+        p = replace(m.params, replan_s=m.planning_charge_s)
         if m.motion is None:
             return replace(p, t_verify_s=p.t_verify_s * scale, t_map_s=p.t_map_s * scale)
         turn_s = m.motion.leg_turn_allowance_s()

@@ -99,3 +99,13 @@ def test_every_leg_pays_the_declared_turn():
     assert b.t_from_start_s[0] == pytest.approx(a.t_from_start_s[0] + turn.leg_turn_s)
     assert b.t_obs_s[0] > a.t_obs_s[0]
     assert np.isfinite(b.route_time([0]))
+
+
+def test_every_group_pays_the_planning_cycle_that_follows_it():
+    base = PlannerParams(v_robot_m_s=V_M_S, t_verify_s=3.0, t_map_s=2.0)
+    charged = PlannerParams(v_robot_m_s=V_M_S, t_verify_s=3.0, t_map_s=2.0, replan_s=0.5)
+    state = _state([("A-1", "A", (3.0, 1.0)), ("B-1", "B", (3.0, 4.0))])
+    a = prepare(state, base, loss_l1(), TT, MODEL).problem
+    b = prepare(state, charged, loss_l1(), TT, MODEL).problem
+    assert b.t_obs_s == pytest.approx(a.t_obs_s + 0.5)
+    assert b.route_time([0, 1]) == pytest.approx(a.route_time([0, 1]) + 1.0)

@@ -52,6 +52,7 @@ def test_hard_deadline_refuses_an_action_that_would_end_past_t_limit(grid_msg) -
     doc = json.loads(summary[0].json)
     assert doc["verified"] == [] and doc["total_time_s"] < 8.0
     assert {"A-1", "B-1", "C-1"} <= set(doc["excluded"])
+    assert doc["stop_reason"].startswith("deadline:")  # not "nothing left worth observing"
 
 
 def test_hard_deadline_sends_what_fits(grid_msg) -> None:

@@ -24,6 +24,10 @@ Definitions (where the paper is silent):
 - a group of several candidates that the best plan leaves out is planned again as one group
   per member, and the better plan kept: a group too long for the deadline does not hide a
   member that fits;
+- a candidate the best plan still leaves out is offered as a one-look attempt: one image from
+  one viewpoint, worth V * P_recog there (``PlannerParams.one_look``), so a deadline that
+  leaves no time for a whole verification plan still leaves time for the best single look;
+- every group pays ``PlannerParams.replan_s`` for the planning cycle that follows it;
 - the next action is re-planned from the actual robot pose to the next group's entry point
   (or the goal).
 """
@@ -214,22 +218,39 @@ def plan_observations(
 
     A group of several candidates that the best plan leaves out may still be worth observing
     in part (e.g. one member fits the deadline, all of them do not): those groups are split
-    into their members and planned again; the better plan is kept."""
+    into their members and planned again; the better plan is kept. Candidates the best plan
+    still leaves out are then offered as one-look attempts (``params.one_look``,
+    :func:`_one_look_group`) and the better plan kept again."""
     prep = prepare(state, params, loss, travel_time_fn, p_recog_by_bin, tables,
                    line_of_sight_fn)
     plan = plan_prepared(prep, method, rng, max_iters, params.early_value_order)
     chosen = {s.group_id for s in plan.steps}
     left_out = {g.id for g in prep.groups
                 if g.kind == "objects" and len(g.members) > 1 and g.id not in chosen}
-    if not left_out:
+    split: set[str] = set()
+    if left_out:
+        alt_prep = prepare(state, params, loss, travel_time_fn, p_recog_by_bin, tables,
+                           line_of_sight_fn, split=left_out)
+        alt = plan_prepared(alt_prep, method, rng, max_iters, params.early_value_order)
+        if _better(alt, plan):
+            plan, prep, split = alt, alt_prep, left_out
+    if not params.one_look:
         return plan
-    split = prepare(state, params, loss, travel_time_fn, p_recog_by_bin, tables,
-                    line_of_sight_fn, split=left_out)
-    alt = plan_prepared(split, method, rng, max_iters, params.early_value_order)
-    if is_better(alt.utility, alt.total_time_s, [s.group_id for s in alt.steps],
-                 plan.utility, plan.total_time_s, [s.group_id for s in plan.steps]):
-        return alt
-    return plan
+    chosen = {s.group_id for s in plan.steps}
+    looks = {m for g in prep.groups if g.kind == "objects" and g.id not in chosen
+             for m in g.members}
+    if not looks:
+        return plan
+    look_prep = prepare(state, params, loss, travel_time_fn, p_recog_by_bin, tables,
+                        line_of_sight_fn, split=split, one_look=looks)
+    alt = plan_prepared(look_prep, method, rng, max_iters, params.early_value_order)
+    return alt if _better(alt, plan) else plan
+
+
+def _better(a: Plan, b: Plan) -> bool:
+    """Plan a beats plan b (utility, then time, then group ids: ``order.is_better``)."""
+    return is_better(a.utility, a.total_time_s, [s.group_id for s in a.steps],
+                     b.utility, b.total_time_s, [s.group_id for s in b.steps])
 
 
 def plan_prepared(prep: Prepared, method: str = "auto", rng: np.random.Generator | None = None,
@@ -272,11 +293,13 @@ def prepare(
     tables: VerificationTables | None = None,
     line_of_sight_fn: LineOfSightFn | None = None,
     split: set[str] | frozenset[str] = frozenset(),
+    one_look: set[str] | frozenset[str] = frozenset(),
 ) -> Prepared:
     """Groups (Sec. IV-A), verification plans (IV-B), values and times (IV-C) for a state.
 
     ``line_of_sight_fn`` zeroes P_recog at viewpoints that cannot see their object; groups
-    whose id is in ``split`` are planned as one group per member."""
+    whose id is in ``split`` are planned as one group per member; candidates whose id is in
+    ``one_look`` become one-look attempts (:func:`_one_look_group`)."""
     tables = tables if tables is not None else VerificationTables(params.eps_s,
                                                                   params.max_nodes)
     b = _Build(params)
@@ -294,7 +317,7 @@ def prepare(
     kept = _reachable_candidates(b, state, travel_time_fn, robot, goal)
     clusters = _split_clusters(cluster_candidates(
         np.array([k[0].position_m for k in kept]).reshape(-1, 2),
-        np.array([k[2] for k in kept])), kept, split)
+        np.array([k[2] for k in kept])), kept, split, one_look)
     views = _candidate_views(b, kept, p_recog_by_bin, line_of_sight_fn)
     par_pts = _parallel_points(b, clusters, views, kept)
     regions = _region_inputs(b, state)
@@ -306,6 +329,9 @@ def prepare(
     reachable = np.isfinite(tt[ROBOT]) & np.isfinite(tt[:, GOAL])
     out = _Groups()
     for gi, cl in enumerate(clusters):
+        if len(cl) == 1 and views[cl[0]].id in one_look:
+            _one_look_group(b, out, ctx, state, views[cl[0]], reachable, elapsed, loss)
+            continue
         _object_group(b, out, ctx, state, [views[i] for i in cl], par_pts.get(gi), kept,
                       p_recog_by_bin, line_of_sight_fn, reachable)
     if regions:
@@ -351,14 +377,17 @@ def _reachable_candidates(b: _Build, state: PlannerState, travel_time_fn: Travel
     return kept
 
 
-def _split_clusters(clusters: list[list[int]], kept: list, split) -> list[list[int]]:
-    """Clusters whose group id is in ``split`` become one cluster per member."""
-    if not split:
+def _split_clusters(clusters: list[list[int]], kept: list, split, one_look=frozenset()
+                    ) -> list[list[int]]:
+    """Clusters whose group id is in ``split``, or with a member in ``one_look``, become one
+    cluster per member."""
+    if not split and not one_look:
         return clusters
     out = []
     for cl in clusters:
         gid = "obj:" + "+".join(kept[i][0].id for i in cl)
-        out += [[i] for i in cl] if gid in split else [cl]
+        apart = gid in split or any(kept[i][0].id in one_look for i in cl)
+        out += [[i] for i in cl] if apart else [cl]
     return out
 
 
@@ -474,6 +503,44 @@ def _object_group(b: _Build, out: _Groups, ctx: VerifyContext, state: PlannerSta
             ent, e_star, mem, pv)
 
 
+def _one_look_group(b: _Build, out: _Groups, ctx: VerifyContext, state: PlannerState,
+                    cv: CandidateView, reachable: np.ndarray, elapsed_s: float, loss: Loss
+                    ) -> None:
+    """One verification image of a candidate from one viewpoint X, worth V * P(X).
+
+    What is left of a candidate whose whole verification plan (eq. (1): viewpoint after
+    viewpoint until it is recognised, an expected time) the best plan leaves out, typically
+    because it does not fit the deadline: a single look may still fit, and is worth its
+    value times its chance. X maximises that chance's value minus the extra loss of looking
+    and then going home, V * P(X) - (L(t + tt(robot, X) + t_verify + tt(X, goal))
+    - L(t + tt(robot, goal))), nearer first on a tie. A departure from the paper, which
+    plans whole groups only; the executive then plans again after the look as after any
+    verification."""
+    tt, gid = ctx.tt, "obj:" + cv.id
+    ok = cv.usable & reachable[cv.vp_idx] & (cv.p > 0)
+    if not np.any(ok):
+        b.drop(gid, "one look: no usable viewpoint that can recognise it")
+        return
+    idx, p = cv.vp_idx[ok], cv.p[ok]
+    value = value_object_group([cv.object_class], state.classes)
+    t_verify = ctx.params.t_verify_s
+    extra_s = tt[ROBOT, idx] + t_verify + ctx.params.replan_s + tt[idx, GOAL]
+    base = elapsed_s + tt[ROBOT, GOAL]
+    with np.errstate(invalid="ignore"):
+        lateness = loss.vec(elapsed_s + extra_s) - loss(base)
+    gain = np.where(np.isfinite(lateness), value * p - lateness, -np.inf)
+    k = int(np.lexsort((extra_s, -gain))[0])
+    if not np.isfinite(gain[k]):
+        b.drop(gid, "one look: no viewpoint from which a look ends in time")
+        return
+    x = int(idx[k])
+    out.add(GroupSummary(gid, "objects", [cv.id], value * float(p[k]), t_verify, "one_look",
+                         [ctx.points[x].tolist()],
+                         {"order": [x], "p_recog": float(p[k]), "full_value": value,
+                          "entry_m": ctx.points[x].tolist()}),
+            np.array([x]), x, [cv], None)
+
+
 def _region_groups(b: _Build, out: _Groups, ctx: VerifyContext, state: PlannerState,
                    regions: list, p_recog_by_bin: PRecogByBin, tables: VerificationTables,
                    reachable: np.ndarray) -> None:
@@ -536,7 +603,8 @@ def _order_problem(out: _Groups, ctx: VerifyContext, params: PlannerParams, elap
                 if a != c:
                     between[a, c] = tt[np.ix_(out.entries[a], out.entries[c])].min()
     return OrderProblem(np.array([g.value for g in out.groups], dtype=float),
-                        np.array([g.t_obs_s for g in out.groups], dtype=float),
+                        np.array([g.t_obs_s for g in out.groups], dtype=float)
+                        + params.replan_s,
                         np.asarray(t_start, float), np.asarray(t_goal, float), between,
                         float(tt[ROBOT, GOAL]), elapsed, loss)
 
@@ -584,6 +652,10 @@ def _next_action(prep: Prepared, res: SearchResult) -> NextAction:
             entries[g][int(np.argmin(ctx.tt[ROBOT, entries[g]]))]
         return NextAction("observe_region", groups[g].id, points[e].tolist(),
                           float(ctx.tt[ROBOT, e]))
+    if groups[g].strategy == "one_look":
+        x = prep.rep[g]
+        return NextAction("verify", groups[g].id, points[x].tolist(),
+                          float(ctx.tt[ROBOT, x] + ctx.params.t_verify_s))
     gv = verify_group(ctx, prep.members_of[g], prep.pviews[g], ROBOT, subgoal)
     if gv.first_point is None:
         e = entries[g][int(np.argmin(ctx.tt[ROBOT, entries[g]]))]

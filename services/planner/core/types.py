@@ -57,6 +57,12 @@ class PlannerParams:
     early_value_order: under a deadline, the chosen groups in the order that collects value
     earliest among those that still end before t_limit (``search.early_value_order``);
     False = the minimum-time order.
+    replan_s: time every group costs beyond its observation: the planning cycle that follows
+    it (the executive plans again after every group; in lockstep that cycle is charged to
+    the clock, live it is the planner's own run time).
+    one_look: candidates the best plan leaves out are offered as one verification image from
+    one viewpoint, worth V * P_recog there (``planner._one_look_group``); False = the paper's
+    whole groups only.
     """
 
     v_robot_m_s: float = 0.25
@@ -73,6 +79,8 @@ class PlannerParams:
     consistent_entries: bool = True
     discount_found_objects: bool = True
     early_value_order: bool = True
+    one_look: bool = True
+    replan_s: float = 0.0
 
 
 @dataclass(frozen=True)
