@@ -524,12 +524,12 @@ def _one_look_group(b: _Build, out: _Groups, ctx: VerifyContext, state: PlannerS
     idx, p = cv.vp_idx[ok], cv.p[ok]
     value = value_object_group([cv.object_class], state.classes)
     t_verify = ctx.params.t_verify_s
-    extra_s = tt[ROBOT, idx] + t_verify + ctx.params.replan_s + tt[idx, GOAL]
+    look_s = tt[ROBOT, idx] + t_verify + ctx.params.replan_s + tt[idx, GOAL]  # then home
     base = elapsed_s + tt[ROBOT, GOAL]
     with np.errstate(invalid="ignore"):
-        lateness = loss.vec(elapsed_s + extra_s) - loss(base)
+        lateness = loss.vec(elapsed_s + look_s) - loss(base)
     gain = np.where(np.isfinite(lateness), value * p - lateness, -np.inf)
-    k = int(np.lexsort((extra_s, -gain))[0])
+    k = int(np.lexsort((look_s, -gain))[0])
     if not np.isfinite(gain[k]):
         b.drop(gid, "one look: no viewpoint from which a look ends in time")
         return
