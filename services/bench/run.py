@@ -175,7 +175,7 @@ def _log_tail(log: Path, n_lines: int = 3) -> str:
     return " | ".join(lines[-n_lines:])[-400:]
 
 
-def _service_pid(root: int, name: str) -> int | None:
+def service_pid(root: int, name: str) -> int | None:
     """The pid of ``eis service NAME`` among the descendants of ``root`` (None: not running)."""
     for pid, _ in _descendants(root):
         try:
@@ -198,7 +198,7 @@ def _follow_log(proc: subprocess.Popen[bytes], log: IO[bytes], plan: KillPlan | 
             continue
         line = raw.decode(errors="replace")
         if not report.killed and (moment := kill_moment(plan, line)):
-            pid = _service_pid(proc.pid, plan.service)
+            pid = service_pid(proc.pid, plan.service)
             if pid is not None:
                 with contextlib.suppress(ProcessLookupError):
                     os.kill(pid, signal.SIGKILL)

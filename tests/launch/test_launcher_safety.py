@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from services.bench.run import service_pid
 from services.bus import codec, schema
 from services.bus.mcap_io import read_recording
 from services.launch.processes import reaper_main
@@ -154,17 +155,6 @@ def test_the_reaper_kills_a_child_that_ignores_sigterm() -> None:
             stubborn.wait()
 
 
-def _service_pid(tree: dict[int, int], name: str) -> int | None:
-    for pid in tree:
-        try:
-            argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
-        except OSError:
-            continue
-        if b"service" in argv and name.encode() in argv:
-            return pid
-    return None
-
-
 def test_a_service_failure_estops_the_robot_first(tmp_path: Path) -> None:
     proc, log = _start_up(tmp_path, "--max-restarts", "0")  # no restart: the mission ends
     try:
@@ -172,7 +162,7 @@ def test_a_service_failure_estops_the_robot_first(tmp_path: Path) -> None:
         while "[mission] robot:" not in log.read_text(errors="replace"):
             assert proc.poll() is None and time.monotonic() < deadline, log.read_text()[-3000:]
             time.sleep(0.2)
-        mapper = _service_pid(_descendants(proc.pid), "mapper")
+        mapper = service_pid(proc.pid, "mapper")
         assert mapper is not None
         os.kill(mapper, signal.SIGKILL)
         assert proc.wait(60) == 1

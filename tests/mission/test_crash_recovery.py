@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.launch.test_launcher_safety import _descendants, _service_pid
+from services.bench.run import service_pid
 from tests.mission.conftest import T_LIMIT_S
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -22,7 +22,7 @@ POINTS = {"early": "plan #1", "middle": "plan #2", "late": "plan #4"}  # eis up'
 
 
 def _kill_service(root: int, name: str) -> bool:
-    pid = _service_pid(_descendants(root), name)
+    pid = service_pid(root, name)
     if pid is not None:
         os.kill(pid, signal.SIGKILL)
     return pid is not None
