@@ -243,6 +243,7 @@ class PerceptionHandler(ReactiveHandler):
                 orientation_belief=np.asarray(tr.belief, dtype=float),
                 inliers_history=[int(v) for v in tr.inliers_history],
                 detections=int(tr.detections),
+                p_real=float(tr.p_target), p_real_prior=float(self.core.tracker.cfg.p_real_prior),
             ))
             markers.append(_marker(i, tr.id, pos, state, upto_ns))
         header = stamps.header(self.last_image_ns, schema.FRAME_MAP)

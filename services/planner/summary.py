@@ -28,6 +28,7 @@ def _candidate_entry(c: Any) -> dict[str, Any]:
         "orientation_deg": best * ORIENTATION_BIN_DEG if best >= 0 else None,
         "orientation_belief": belief.round(4).tolist(),
         "inliers_history": [int(v) for v in c.inliers_history],
+        "p_real": round(float(c.p_real), 4),
         "state": ("candidate", "verified", "rejected")[min(int(c.state), 2)],
     }
 

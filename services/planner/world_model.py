@@ -32,6 +32,15 @@ CANDIDATE_STATE = 0  # eis_msgs/Candidate.CANDIDATE
 VERIFIED_STATE = 1
 
 
+def evidence_factor(p_real: float, p_real_prior: float) -> float:
+    """min(1, P(real | scores) / P(real)): how much perception's evidence lowered the
+    chance that a candidate is its object (``Candidate.value_factor``); a message without
+    a usable prior (0, not finite) gives 1, the paper's full value."""
+    if not (math.isfinite(p_real) and math.isfinite(p_real_prior) and 0.0 < p_real_prior <= 1.0):
+        return 1.0
+    return min(max(p_real, 0.0) / p_real_prior, 1.0)
+
+
 @dataclass
 class WorldModel:
     """The newest map, regions and candidates, and what they acknowledge."""
@@ -318,7 +327,8 @@ class WorldModel:
         cands = tuple(
             Candidate(c.id, c.class_name, (float(c.position.x), float(c.position.y)),
                       tuple(float(b) for b in c.orientation_belief)
-                      if float(np.sum(c.orientation_belief)) > 0 else None)
+                      if float(np.sum(c.orientation_belief)) > 0 else None,
+                      evidence_factor(float(c.p_real), float(c.p_real_prior)))
             for c in self.open_candidates(excluded)
         )
         regions = tuple(

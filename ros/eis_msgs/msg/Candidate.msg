@@ -14,3 +14,8 @@ float64[8] orientation_belief
 int32[] inliers_history
 # number of images in which the candidate was detected
 uint32 detections
+# P(the candidate is an object of its class | its SIFT scores so far), and the same
+# probability before any score (perception's prior): their ratio is how much the evidence
+# has raised or lowered the chance that observing it is worth its class's value
+float64 p_real
+float64 p_real_prior

@@ -47,6 +47,7 @@ innovation, well inside the 99.9 % gate).
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -81,6 +82,18 @@ class TrackerConfig:
     gate_max_m: float = 1.0  # never associate farther than this (Euclidean)
     same_object_radius_m: float | None = None  # override of every class's radius_m
     default_size_m: tuple[float, float, float] = (0.4, 0.4, 0.4)  # a class without a size
+    p_real_prior: float = 0.5  # P(real object of its class) of a new track: no score yet
+
+
+def combine_evidence(p_a: float, p_b: float, prior: float) -> float:
+    """P(real) of one object seen as two tracks with posteriors p_a and p_b from the same
+    prior: their scores are disjoint evidence, so log-odds add (less the prior once)."""
+    def logit(p: float) -> float:
+        q = min(max(float(p), 1e-9), 1.0 - 1e-9)
+        return math.log(q) - math.log1p(-q)
+
+    z = logit(p_a) + logit(p_b) - logit(prior)
+    return 1.0 / (1.0 + math.exp(-min(max(z, -50.0), 50.0)))
 
 
 def measurement_cov(ray_map: np.ndarray, range_m: float, cfg: TrackerConfig,
@@ -181,7 +194,7 @@ class Tracker:
         kf.Q = np.eye(3) * self.cfg.process_noise_m2
         tr = Track(f"{det.class_name}-{k}", det.class_name, kf, detections=1,
                    first_stamp_s=stamp_s, last_stamp_s=stamp_s,
-                   sigma_floor_m=self.cfg.sigma_floor_m)
+                   p_target=self.cfg.p_real_prior, sigma_floor_m=self.cfg.sigma_floor_m)
         self.tracks.append(tr)
         return tr
 
@@ -259,6 +272,7 @@ class Tracker:
         a.first_stamp_s = min(a.first_stamp_s, b.first_stamp_s)
         a.last_stamp_s = max(a.last_stamp_s, b.last_stamp_s)
         a.inliers_history.extend(b.inliers_history)
+        a.p_target = combine_evidence(a.p_target, b.p_target, self.cfg.p_real_prior)
         if b.state == VERIFIED:
             a.state, a.p_target = VERIFIED, 1.0
 

@@ -43,6 +43,7 @@ class CandidateView:
     p: np.ndarray
     usable: np.ndarray
     outer_idx: np.ndarray  # global indices of the usable outer-ring viewpoints (entries)
+    value_factor: float = 1.0  # Candidate.value_factor: share of V it is still worth
 
 
 @dataclass

@@ -404,8 +404,20 @@ def _candidate_views(b: _Build, kept: list, p_recog_by_bin: PRecogByBin,
                     b.errors)
         p = p * _safe_visible(line_of_sight_fn, vps, xy, b.errors)
         views.append(CandidateView(i, c.id, c.object_class, xy, idx, p, u.copy(),
-                                   idx[outer_local[u[outer_local]]]))
+                                   idx[outer_local[u[outer_local]]],
+                                   _value_factor(c.value_factor)))
     return views
+
+
+def _value_factor(f: float) -> float:
+    """A candidate's value factor clamped to [0, 1] (not finite: 1, the paper's value)."""
+    return min(max(float(f), 0.0), 1.0) if math.isfinite(f) else 1.0
+
+
+def _members_value(mem: list[CandidateView], state: PlannerState) -> float:
+    """Eq. (8) over the members, each V scaled by its value factor (Candidate)."""
+    return float(sum(value_object_group([cv.object_class], state.classes) * cv.value_factor
+                     for cv in mem))
 
 
 def _parallel_points(b: _Build, clusters: list[list[int]], views: list[CandidateView],
@@ -495,7 +507,7 @@ def _object_group(b: _Build, out: _Groups, ctx: VerifyContext, state: PlannerSta
             return
         b.drop(gid, "verification plan has infinite expected time")
         return
-    value = value_object_group([cv.object_class for cv in mem], state.classes)
+    value = _members_value(mem, state)
     out.add(GroupSummary(gid, "objects", [cv.id for cv in mem], value, gv.expected_time_s,
                          gv.strategy, ctx.points[ent].tolist(),
                          {"order": gv.order, "exact": gv.exact, "gap_s": gv.gap_s,
@@ -522,7 +534,7 @@ def _one_look_group(b: _Build, out: _Groups, ctx: VerifyContext, state: PlannerS
         b.drop(gid, "one look: no usable viewpoint that can recognise it")
         return
     idx, p = cv.vp_idx[ok], cv.p[ok]
-    value = value_object_group([cv.object_class], state.classes)
+    value = _members_value([cv], state)
     t_verify = ctx.params.t_verify_s
     look_s = tt[ROBOT, idx] + t_verify + ctx.params.replan_s + tt[idx, GOAL]  # then home
     base = elapsed_s + tt[ROBOT, GOAL]

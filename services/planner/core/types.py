@@ -20,12 +20,19 @@ class ClassPrior:
 
 @dataclass(frozen=True)
 class Candidate:
-    """An object candidate found so far; belief is the 8-bin orientation belief (or None)."""
+    """An object candidate found so far; belief is the 8-bin orientation belief (or None).
+
+    value_factor: the share of its class's value V the candidate is still expected to be
+    worth, min(1, P(real | SIFT scores) / P(real)) from perception: 1 until a score says
+    otherwise (the paper values every candidate at V, as if surely its object); a candidate
+    whose scores so far are likelier from something else of that colour is worth less, so
+    a distractor that failed a good look is not walked back to at full value."""
 
     id: str
     object_class: str
     position_m: tuple[float, float]
     belief: tuple[float, ...] | None = None
+    value_factor: float = 1.0
 
 
 @dataclass(frozen=True)
