@@ -16,9 +16,10 @@ Observing a region means mapping it (the paper's t_map is "the time for free spa
 updating"): an entry point lies on the known/unknown boundary, and one observation there may
 reveal only part of the region (e.g. a closet whose doorway faces away from the robot's
 approach). So after each observation the executive looks at the region again: while a region
-of the same id is still unknown, it moves to that region's nearest reachable entry point and
-observes again, without re-planning, as long as (a) the new point is not where it already
-observed (``REVISIT_MIN_M``), (b) at most ``MAX_REGION_OBSERVES`` observations, and (c) the
+of the same id is still unknown, it moves to that region's nearest reachable entry point
+that has the region's centre in view (the nearest of all if none has) and observes again,
+without re-planning, as long as (a) the new point is not where it already observed
+(``REVISIT_MIN_M``), (b) at most ``MAX_REGION_OBSERVES`` observations, and (c) the
 time spent on the group plus the next move and observation (estimated as in the plan) stays
 within the group's planned t_obs (t_map + t̂_obj of eq. (3)): the plan budgeted that time
 for this region, so spending it keeps the plan's deadline promise. Then it re-plans.
@@ -484,7 +485,12 @@ class Executive:
             return []
         if len(ro.points) >= MAX_REGION_OBSERVES:
             return []
-        entry = self._nearest_entry([(float(p.x), float(p.y)) for p in region.entry_points])
+        entries = [(float(p.x), float(p.y)) for p in region.entry_points]
+        centre = (float(region.centroid.x), float(region.centroid.y))
+        view = self.world.centre_in_view(entries, centre)
+        in_view = [e for e, v in zip(entries, view, strict=True) if v]
+        entry = (self._nearest_entry(in_view) if in_view else None) or \
+            self._nearest_entry(entries)
         if entry is None:
             return []
         target, travel_s = entry

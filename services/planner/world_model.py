@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -137,15 +137,31 @@ class WorldModel:
         obstacles no longer than an object's diagonal plus 0.1 m (boxes, table legs) do not
         block: they stand below the camera's ray (see services.mapper.core.visibility)."""
         occ = self.field().map
-        diag_m = self._footprint_diagonal_m()
-        if self._blocking is None:
-            self._blocking = blocking_mask(occ, diag_m + 0.1)
-        blocking, ignore_m = self._blocking, 0.5 * diag_m + occ.resolution_m
+        blocking = self._blocking_mask()
+        ignore_m = 0.5 * self._footprint_diagonal_m() + occ.resolution_m
 
         def fn(viewpoints: np.ndarray, object_xy: np.ndarray) -> np.ndarray:
             return line_of_sight(occ, blocking, viewpoints, object_xy, ignore_m)
 
         return fn
+
+    def _blocking_mask(self) -> np.ndarray:
+        """Obstacles longer than an object's diagonal plus 0.1 m (walls, not boxes or legs),
+        built once per map."""
+        if self._blocking is None:
+            self._blocking = blocking_mask(self.field().map, self._footprint_diagonal_m() + 0.1)
+        return self._blocking
+
+    def centre_in_view(self, entries: Sequence[Sequence[float]],
+                       centre: Sequence[float] | None) -> tuple[bool, ...]:
+        """Per entry point: is the straight line to a region's centre free of walls?
+        Unknown cells do not block it: they are what observing the region is to map."""
+        if self.grid is None or centre is None or not len(entries):
+            return ()
+        seen = line_of_sight(self.field().map, self._blocking_mask(),
+                             np.asarray(entries, dtype=float).reshape(-1, 2),
+                             np.asarray(centre, dtype=float).reshape(2), 0.0, math.inf)
+        return tuple(bool(v) for v in seen)
 
     def travel_time_fn(self, v_robot_m_s: float, scale: float = 1.0
                        ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
@@ -331,17 +347,20 @@ class WorldModel:
                       evidence_factor(float(c.p_real), float(c.p_real_prior)))
             for c in self.open_candidates(excluded)
         )
-        regions = tuple(
-            Region(f"R{r.id}", float(r.area_m2),
-                   tuple((float(p.x), float(p.y)) for p in r.entry_points))
-            for r in (self.regions.regions if self.regions else [])
-            if f"R{r.id}" not in excluded and r.entry_points
-        )
+        regions = []
+        for r in self.regions.regions if self.regions else []:
+            if f"R{r.id}" in excluded or not r.entry_points:
+                continue
+            entries = tuple((float(p.x), float(p.y)) for p in r.entry_points)
+            centre = (float(r.centroid.x), float(r.centroid.y))
+            regions.append(Region(f"R{r.id}", float(r.area_m2), entries,
+                                  entry_in_view=self.centre_in_view(entries, centre)))
         looks, unlooked_m2 = self.unlooked()
-        regions += tuple(Region(u.id, u.area_m2, u.entry_points_m, map_value=False)
-                         for u in looks if u.id not in excluded)
+        regions += [Region(u.id, u.area_m2, u.entry_points_m, map_value=False,
+                           entry_in_view=self.centre_in_view(u.entry_points_m, u.centroid_m))
+                    for u in looks if u.id not in excluded]
         area = float(self.regions.unknown_area_m2) if self.regions else 0.0
-        return PlannerState(robot_xy, goal_xy, elapsed_s, cands, regions,
+        return PlannerState(robot_xy, goal_xy, elapsed_s, cands, tuple(regions),
                             area if area > 0 else None, dict(self.classes),
                             self.found_by_class(), unlooked_m2)
 

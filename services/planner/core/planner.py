@@ -138,7 +138,9 @@ def _safe_visible(fn: LineOfSightFn | None, vp: np.ndarray, xy: np.ndarray,
     return vis.astype(float)
 
 
-def _region_entries(region: Region) -> np.ndarray:
+def _region_entries(region: Region) -> tuple[np.ndarray, np.ndarray]:
+    """A region's finite entry points and whether each has the region's centre in view
+    (``Region.entry_in_view``; all True when not given)."""
     pts = np.asarray(region.entry_points_m, dtype=float).reshape(-1, 2)
     if pts.shape[0] == 0 and len(region.polygon_m) >= 3:
         poly = np.asarray(region.polygon_m, dtype=float).reshape(-1, 2)
@@ -147,7 +149,13 @@ def _region_entries(region: Region) -> np.ndarray:
             k = max(int(np.ceil(np.linalg.norm(b - a) / 0.5)), 1)
             out += [a + (b - a) * (i / k) for i in range(k)]
         pts = np.array(out)
-    return pts[np.all(np.isfinite(pts), axis=1)] if pts.size else pts.reshape(0, 2)
+    if not pts.size:
+        return pts.reshape(0, 2), np.zeros(0, dtype=bool)
+    view = np.asarray(region.entry_in_view, dtype=bool).reshape(-1)
+    if view.shape[0] != pts.shape[0]:
+        view = np.ones(pts.shape[0], dtype=bool)
+    keep = np.all(np.isfinite(pts), axis=1)
+    return pts[keep], view[keep]
 
 
 class _Points:
@@ -218,22 +226,28 @@ def plan_observations(
 
     A group of several candidates that the best plan leaves out may still be worth observing
     in part (e.g. one member fits the deadline, all of them do not): those groups are split
-    into their members and planned again; the better plan is kept. Candidates the best plan
-    still leaves out are then offered as one-look attempts (``params.one_look``,
-    :func:`_one_look_group`) and the better plan kept again."""
-    prep = prepare(state, params, loss, travel_time_fn, p_recog_by_bin, tables,
-                   line_of_sight_fn)
-    plan = plan_prepared(prep, method, rng, max_iters, params.early_value_order)
-    chosen = {s.group_id for s in plan.steps}
-    left_out = {g.id for g in prep.groups
-                if g.kind == "objects" and len(g.members) > 1 and g.id not in chosen}
+    into their members and planned again; while the best plan still leaves a candidate out,
+    every group is split as well (``params.split_chosen_groups``: a chosen group may be what
+    keeps a better-valued member of another from fitting). The better plan is kept each
+    time. Candidates the best plan still leaves out are then offered as one-look attempts
+    (``params.one_look``, :func:`_one_look_group`) and the better plan kept again."""
+    def planned(split: set[str], looks: set[str] = frozenset()) -> tuple[Prepared, Plan]:
+        prep = prepare(state, params, loss, travel_time_fn, p_recog_by_bin, tables,
+                       line_of_sight_fn, split=split, one_look=looks)
+        return prep, plan_prepared(prep, method, rng, max_iters, params.early_value_order)
+
+    prep, plan = planned(set())
     split: set[str] = set()
-    if left_out:
-        alt_prep = prepare(state, params, loss, travel_time_fn, p_recog_by_bin, tables,
-                           line_of_sight_fn, split=left_out)
-        alt = plan_prepared(alt_prep, method, rng, max_iters, params.early_value_order)
+    for widen in (False, True) if params.split_chosen_groups else (False,):
+        chosen = {s.group_id for s in plan.steps}
+        left_out = [g for g in prep.groups if g.kind == "objects" and g.id not in chosen]
+        pool = left_out if not widen else (prep.groups if left_out else [])
+        multi = {g.id for g in pool if g.kind == "objects" and len(g.members) > 1}
+        if not multi - split:
+            continue
+        alt_prep, alt = planned(split | multi)
         if _better(alt, plan):
-            plan, prep, split = alt, alt_prep, left_out
+            plan, prep, split = alt, alt_prep, split | multi
     if not params.one_look:
         return plan
     chosen = {s.group_id for s in plan.steps}
@@ -241,9 +255,7 @@ def plan_observations(
              for m in g.members}
     if not looks:
         return plan
-    look_prep = prepare(state, params, loss, travel_time_fn, p_recog_by_bin, tables,
-                        line_of_sight_fn, split=split, one_look=looks)
-    alt = plan_prepared(look_prep, method, rng, max_iters, params.early_value_order)
+    _, alt = planned(split, looks)
     return alt if _better(alt, plan) else plan
 
 
@@ -433,8 +445,10 @@ def _parallel_points(b: _Build, clusters: list[list[int]], views: list[Candidate
     return par_pts
 
 
-def _region_inputs(b: _Build, state: PlannerState) -> list[tuple[Region, np.ndarray, float]]:
-    """(region, entry point indices, area) of regions with an area and an entry point."""
+def _region_inputs(b: _Build, state: PlannerState
+                   ) -> list[tuple[Region, np.ndarray, float, np.ndarray]]:
+    """(region, entry point indices, area, centre in view per entry) of regions with an
+    area and an entry point."""
     regions = []
     for reg in state.regions:
         area = float(reg.area_m2) if (isinstance(reg.area_m2, (int, float))
@@ -443,11 +457,11 @@ def _region_inputs(b: _Build, state: PlannerState) -> list[tuple[Region, np.ndar
         if area <= 0:
             b.drop(reg.id, "region area is not positive/finite")
             continue
-        ent = _region_entries(reg)
+        ent, view = _region_entries(reg)
         if ent.shape[0] == 0:
             b.drop(reg.id, "region has no finite entry point")
             continue
-        regions.append((reg, b.pts.add(ent), area))
+        regions.append((reg, b.pts.add(ent), area, view))
     return regions
 
 
@@ -556,7 +570,10 @@ def _one_look_group(b: _Build, out: _Groups, ctx: VerifyContext, state: PlannerS
 def _region_groups(b: _Build, out: _Groups, ctx: VerifyContext, state: PlannerState,
                    regions: list, p_recog_by_bin: PRecogByBin, tables: VerificationTables,
                    reachable: np.ndarray) -> None:
-    """Region groups: value eq. (9), time t_map + eq. (3), entered at the nearest entry."""
+    """Region groups: value eq. (9), time t_map + eq. (3), entered at the nearest entry
+    that has the region's centre in view (the nearest of all if none has): an entry point
+    borders unknown space, but a closet seen past its wall from outside has entries on
+    that shadow's edge from which an observation sees nothing of it."""
     params = b.params
     a_u = state.total_unknown_area_m2
     if a_u is None or not math.isfinite(a_u) or a_u <= 0:
@@ -565,8 +582,8 @@ def _region_groups(b: _Build, out: _Groups, ctx: VerifyContext, state: PlannerSt
     # objects already found are not in the regions (params.discount_found_objects)
     unseen = state.classes_still_unknown() if params.discount_found_objects else state.classes
     a_obj = a_u + max(float(state.unlooked_area_m2), 0.0)  # where objects may still be
-    for reg, idx, area in regions:
-        ent = idx[reachable[idx]]
+    for reg, idx, area, view in regions:
+        ent, ent_view = idx[reachable[idx]], view[reachable[idx]]
         if ent.size == 0:
             b.drop(reg.id, "no reachable entry point")
             continue
@@ -577,7 +594,8 @@ def _region_groups(b: _Build, out: _Groups, ctx: VerifyContext, state: PlannerSt
         t_obs = params.t_map_s + t_hat_obj(area, a_obj, unseen, t_star_cls, t_mov_bar)
         value = value_unknown_region(area, a_obj, unseen,
                                      params.k_area if reg.map_value else 0.0)
-        e_star = int(ent[np.argmin(ctx.tt[ROBOT, ent])])
+        pick = ent[ent_view] if np.any(ent_view) else ent
+        e_star = int(pick[np.argmin(ctx.tt[ROBOT, pick])])
         out.add(GroupSummary("region:" + reg.id, "region", [reg.id], value, t_obs, "map",
                              ctx.points[ent].tolist(),
                              {"area_m2": area, "A_U_m2": a_u, "A_obj_m2": a_obj,

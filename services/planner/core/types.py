@@ -44,6 +44,7 @@ class Region:
     entry_points_m: tuple[tuple[float, float], ...]
     polygon_m: tuple[tuple[float, float], ...] = ()
     map_value: bool = True  # False: mapped, unlooked by the camera (eq. (9)'s object term only)
+    entry_in_view: tuple[bool, ...] = ()  # per entry point: the region's centre in view
 
 
 @dataclass(frozen=True)
@@ -67,6 +68,10 @@ class PlannerParams:
     replan_s: time every group costs beyond its observation: the planning cycle that follows
     it (the executive plans again after every group; in lockstep that cycle is charged to
     the clock, live it is the planner's own run time).
+    split_chosen_groups: while the best plan leaves a candidate out, every group of several
+    candidates is also split into its members, the chosen ones too (``plan_observations``);
+    False = only the groups the best plan leaves out (whole groups as the paper plans them,
+    where they fit).
     one_look: candidates the best plan leaves out are offered as one verification image from
     one viewpoint, worth V * P_recog there (``planner._one_look_group``); False = the paper's
     whole groups only.
@@ -86,6 +91,7 @@ class PlannerParams:
     consistent_entries: bool = True
     discount_found_objects: bool = True
     early_value_order: bool = True
+    split_chosen_groups: bool = True
     one_look: bool = True
     replan_s: float = 0.0
 
