@@ -237,6 +237,22 @@ def test_a_region_is_observed_again_until_mapped(grid_msg) -> None:
     assert [c.action for c in commands(outs)] == ["move"] and ex.finishing
 
 
+def test_a_region_is_observed_again_from_an_entry_that_sees_its_centre(grid_msg) -> None:
+    """The closet's south-east entry sees only its east wall (W3): the executive walks on to
+    the one at its doorway, which has the region's centre (5.5, 4.4) in view."""
+    ex = build_handler(["--scenario", "paper_fig10", "--loss", "none"])
+    at = _to_region_observation(ex, grid_msg, ((6.5, 3.0),))
+    behind_wall, at_door = (6.5, 3.6), (6.5, 4.9)
+    assert ex.world.centre_in_view([behind_wall, at_door], (5.5, 4.4)) == (False, True)
+    outs = list(ex.handle(status(ex.in_flight_id, 2, 7 * S, at)))
+    outs += consistent(ex, grid_msg, 7 * S, regions={"entries": (behind_wall, at_door),
+                                                    "area_m2": 3.0},
+                       candidates=NO_OPEN_CANDIDATES)
+    follow = commands(outs)[0]
+    assert follow.action == "move"
+    assert math.dist((follow.path_x_m[-1], follow.path_y_m[-1]), at_door) < 0.1
+
+
 def test_a_refused_entry_point_is_not_used_again(grid_msg) -> None:
     ex = build_handler(["--scenario", "paper_fig10", "--loss", "none"])
     entries = ((6.5, 3.0), (6.6, 4.2))
