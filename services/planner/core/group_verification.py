@@ -62,6 +62,9 @@ class VerifyContext:
     tt: np.ndarray
     tables: VerificationTables
     params: PlannerParams
+    # (candidate, subgoal point, usable mask) -> its eq. (1) table's key and solver: a candidate is
+    # solved from many starts towards one subgoal (sequential, parallel, next action)
+    solvers: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -93,9 +96,14 @@ def eq1_from(ctx: VerifyContext, cv: CandidateView, start: int, goal: int) -> Gr
         return GroupVerification(float("inf"), "single", None, [cv.id], True, 0.0)
     vp = cv.vp_idx[u]
     tt = ctx.tt
-    sol = ctx.tables.eq1(cv.p[u], _clean(tt[np.ix_(vp, vp)]), _clean(tt[start, vp]),
-                         _clean(tt[vp, goal]), float(_clean(tt[start, goal])),
-                         ctx.params.t_verify_s)
+    tkey = (cv.index, cv.id, goal, u.tobytes())
+    table = ctx.solvers.get(tkey)
+    if table is None:
+        to_goal = _clean(tt[vp, goal])
+        table = ctx.tables.solver(cv.p[u], _clean(tt[np.ix_(vp, vp)]), to_goal, to_goal,
+                                  ctx.params.t_verify_s)
+        ctx.solvers[tkey] = table
+    sol = ctx.tables.solution(*table, _clean(tt[start, vp]), float(_clean(tt[start, goal])))
     t = _finite(sol.expected_time_s)
     first = int(vp[sol.first]) if sol.first is not None and np.isfinite(t) else None
     return GroupVerification(t, "single", first, [cv.id], sol.exact, sol.gap_s)

@@ -17,8 +17,6 @@ every entry point to every entry point (8 x 8).
 
 from __future__ import annotations
 
-import hashlib
-
 import numpy as np
 
 from .recognition import N_BINS, PRecogByBin, combine_belief, uniform_belief
@@ -27,13 +25,13 @@ from .viewpoints import DEFAULT_RING_FRACTIONS, outer_ring_indices, viewpoint_of
 
 
 def _key(*arrays, scale: tuple[float, ...]) -> bytes:
-    h = hashlib.blake2b(digest_size=16)
-    for a, s in zip(arrays, scale, strict=True):
-        arr = np.asarray(a, dtype=float)
-        q = np.where(np.isfinite(arr), np.round(arr / s), np.sign(arr) * 1e300)
-        h.update(np.ascontiguousarray(q).tobytes())
-        h.update(b"|")
-    return h.digest()
+    """The arrays rounded to their scales (non-finite: +-1e300), with their sizes, as bytes:
+    one vectorised rounding over all of them (this runs for every eq. (1) look-up)."""
+    flat = [np.asarray(a, dtype=float).ravel() for a in arrays]
+    sizes = np.array([f.size for f in flat], dtype=np.int64)
+    arr = np.concatenate(flat) / np.repeat(np.asarray(scale, dtype=float), sizes)
+    q = np.where(np.isfinite(arr), np.round(arr), np.sign(arr) * 1e300)
+    return sizes.tobytes() + q.tobytes()
 
 
 class VerificationTables:
@@ -64,11 +62,16 @@ class VerificationTables:
                t_verify_s: float) -> ChainSolution:
         """Look up (or compute and store) one t* value with its policy."""
         key, s = self.solver(p, c_vv, exit_s, give_up_s, t_verify_s)
+        return self.solution(key, s, c_start, give_up_start_s)
+
+    def solution(self, key: bytes, solver: ChainSolver, c_start, give_up_start_s: float
+                 ) -> ChainSolution:
+        """t* of a table (``solver`` and its ``key``) from one start, looked up or solved."""
         skey = _key(c_start, [give_up_start_s], scale=(1e-9, 1e-9))
         sol = self._solutions.get((key, skey))
         if sol is None:
             self.misses += 1
-            sol = s.solve(c_start, give_up_start_s)
+            sol = solver.solve(c_start, give_up_start_s)
             self._solutions[(key, skey)] = sol
         else:
             self.hits += 1

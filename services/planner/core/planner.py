@@ -230,10 +230,14 @@ def plan_observations(
     every group is split as well (``params.split_chosen_groups``: a chosen group may be what
     keeps a better-valued member of another from fitting). The better plan is kept each
     time. Candidates the best plan still leaves out are then offered as one-look attempts
-    (``params.one_look``, :func:`_one_look_group`) and the better plan kept again."""
+    (``params.one_look``, :func:`_one_look_group`) and the better plan kept again. Every
+    pass shares one :class:`_Base` (points, travel times, views, regions) and the groups
+    of the clusters it does not change."""
+    base = _prepare_base(state, params, loss, travel_time_fn, p_recog_by_bin, tables,
+                         line_of_sight_fn)
+
     def planned(split: set[str], looks: set[str] = frozenset()) -> tuple[Prepared, Plan]:
-        prep = prepare(state, params, loss, travel_time_fn, p_recog_by_bin, tables,
-                       line_of_sight_fn, split=split, one_look=looks)
+        prep = _assemble(base, split, looks)
         return prep, plan_prepared(prep, method, rng, max_iters, params.early_value_order)
 
     prep, plan = planned(set())
@@ -296,6 +300,29 @@ class _Build:
         log.info("planner: dropped %s: %s", item_id, reason)
 
 
+@dataclass
+class _Base:
+    """What every grouping of one state shares: the kept candidates, their views and
+    clusters, the parallel viewpoints of every multi-member cluster, the point set and its
+    travel times, and the region groups. ``memo`` keeps each cluster's groups (and what it
+    dropped) once built, so a re-grouping pass only builds the clusters it changes."""
+
+    state: PlannerState
+    loss: Loss
+    b: _Build
+    p_recog_by_bin: PRecogByBin
+    line_of_sight_fn: LineOfSightFn | None
+    kept: list = field(default_factory=list)
+    clusters: list[list[int]] = field(default_factory=list)
+    views: list[CandidateView] = field(default_factory=list)
+    par_pts: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    ctx: VerifyContext | None = None
+    reachable: np.ndarray | None = None
+    regions: _Groups | None = None
+    region_drops: list[dict] = field(default_factory=list)
+    memo: dict[tuple, tuple[_Groups, list[dict]]] = field(default_factory=dict)
+
+
 def prepare(
     state: PlannerState,
     params: PlannerParams,
@@ -312,45 +339,95 @@ def prepare(
     ``line_of_sight_fn`` zeroes P_recog at viewpoints that cannot see their object; groups
     whose id is in ``split`` are planned as one group per member; candidates whose id is in
     ``one_look`` become one-look attempts (:func:`_one_look_group`)."""
+    base = _prepare_base(state, params, loss, travel_time_fn, p_recog_by_bin, tables,
+                         line_of_sight_fn)
+    return _assemble(base, split, one_look)
+
+
+def _prepare_base(state: PlannerState, params: PlannerParams, loss: Loss,
+                  travel_time_fn: TravelTimeFn, p_recog_by_bin: PRecogByBin,
+                  tables: VerificationTables | None,
+                  line_of_sight_fn: LineOfSightFn | None) -> _Base:
+    """The shared part of :func:`prepare` (:class:`_Base`); ``ctx`` None: no plan."""
     tables = tables if tables is not None else VerificationTables(params.eps_s,
                                                                   params.max_nodes)
-    b = _Build(params)
+    base = _Base(state, loss, _Build(params), p_recog_by_bin, line_of_sight_fn)
+    b = base.b
     elapsed = float(state.elapsed_s) if math.isfinite(state.elapsed_s) else math.nan
     if not (finite_xy(state.robot_xy_m) and finite_xy(state.goal_xy_m)) or math.isnan(elapsed):
         msg = "robot pose, goal or elapsed time is not finite: no plan"
         log.warning("planner: %s", msg)
-        empty = OrderProblem(np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0),
-                             np.zeros((0, 0)), math.inf, 0.0, loss)
-        return Prepared(empty, [], [], [], [], None, b.dropped, [msg])
+        b.errors.append(msg)
+        return base
     robot = np.asarray(state.robot_xy_m, dtype=float)
     goal = np.asarray(state.goal_xy_m, dtype=float)
     b.pts.add(robot)
     b.pts.add(goal)
-    kept = _reachable_candidates(b, state, travel_time_fn, robot, goal)
-    clusters = _split_clusters(cluster_candidates(
+    base.kept = kept = _reachable_candidates(b, state, travel_time_fn, robot, goal)
+    base.clusters = cluster_candidates(
         np.array([k[0].position_m for k in kept]).reshape(-1, 2),
-        np.array([k[2] for k in kept])), kept, split, one_look)
-    views = _candidate_views(b, kept, p_recog_by_bin, line_of_sight_fn)
-    par_pts = _parallel_points(b, clusters, views, kept)
+        np.array([k[2] for k in kept]))
+    base.views = _candidate_views(b, kept, p_recog_by_bin, line_of_sight_fn)
+    base.par_pts = _parallel_points(b, base.clusters, base.views, kept)
     regions = _region_inputs(b, state)
     points = b.pts.array()
     tt = _safe_tt(travel_time_fn, points, points, b.errors)
     np.fill_diagonal(tt, 0.0)
     tt = tt + params.leg_turn_s * (tt > 0)  # every leg starts with a turn towards it
-    ctx = VerifyContext(points, tt, tables, params)
-    reachable = np.isfinite(tt[ROBOT]) & np.isfinite(tt[:, GOAL])
-    out = _Groups()
-    for gi, cl in enumerate(clusters):
-        if len(cl) == 1 and views[cl[0]].id in one_look:
-            _one_look_group(b, out, ctx, state, views[cl[0]], reachable, elapsed, loss)
-            continue
-        _object_group(b, out, ctx, state, [views[i] for i in cl], par_pts.get(gi), kept,
-                      p_recog_by_bin, line_of_sight_fn, reachable)
+    base.ctx = VerifyContext(points, tt, tables, params)
+    base.reachable = reachable = np.isfinite(tt[ROBOT]) & np.isfinite(tt[:, GOAL])
+    for cv in base.views:  # usable also needs the full matrix (e.g. asymmetric planners)
+        cv.usable &= reachable[cv.vp_idx]
+        cv.outer_idx = cv.outer_idx[reachable[cv.outer_idx]]
+    base.regions = _Groups()
     if regions:
-        _region_groups(b, out, ctx, state, regions, p_recog_by_bin, tables, reachable)
-    problem = _order_problem(out, ctx, params, elapsed, loss)
-    return Prepared(problem, out.groups, out.entries, out.members_of, out.pviews, ctx,
-                    b.dropped, b.errors, out.rep)
+        before = len(b.dropped)
+        _region_groups(b, base.regions, base.ctx, state, regions, p_recog_by_bin, tables,
+                       reachable)
+        base.region_drops = b.dropped[before:]
+    return base
+
+
+def _assemble(base: _Base, split: set[str] | frozenset[str],
+              one_look: set[str] | frozenset[str]) -> Prepared:
+    """Object groups of one grouping (``split``, ``one_look``), the base's region groups
+    and the order problem."""
+    b, state, loss = base.b, base.state, base.loss
+    dropped = list(b.dropped[:len(b.dropped) - len(base.region_drops)])
+    if base.ctx is None:
+        empty = OrderProblem(np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0),
+                             np.zeros((0, 0)), math.inf, 0.0, loss)
+        return Prepared(empty, [], [], [], [], None, dropped, list(b.errors))
+    out = _Groups()
+    for cl in _split_clusters(base.clusters, base.kept, split, one_look):
+        look = len(cl) == 1 and base.views[cl[0]].id in one_look
+        key = (tuple(cl), look)
+        if key not in base.memo:
+            base.memo[key] = _cluster_groups(base, cl, look)
+        part, part_drops = base.memo[key]
+        out.extend(part)
+        dropped += part_drops
+    out.extend(base.regions)
+    dropped += base.region_drops
+    problem = _order_problem(out, base.ctx, b.params, float(state.elapsed_s), loss)
+    return Prepared(problem, out.groups, out.entries, out.members_of, out.pviews, base.ctx,
+                    dropped, list(b.errors), out.rep)
+
+
+def _cluster_groups(base: _Base, cl: list[int], look: bool) -> tuple[_Groups, list[dict]]:
+    """The group(s) of one cluster (a one-look attempt if ``look``) and what it dropped."""
+    b, out = base.b, _Groups()
+    before = len(b.dropped)
+    if look:
+        _one_look_group(b, out, base.ctx, base.state, base.views[cl[0]], base.reachable,
+                        float(base.state.elapsed_s), base.loss)
+    else:
+        _object_group(b, out, base.ctx, base.state, [base.views[i] for i in cl],
+                      base.par_pts.get(tuple(cl)), base.kept, base.p_recog_by_bin,
+                      base.line_of_sight_fn, base.reachable)
+    drops = b.dropped[before:]
+    del b.dropped[before:]
+    return out, drops
 
 
 def _reachable_candidates(b: _Build, state: PlannerState, travel_time_fn: TravelTimeFn,
@@ -433,15 +510,15 @@ def _members_value(mem: list[CandidateView], state: PlannerState) -> float:
 
 
 def _parallel_points(b: _Build, clusters: list[list[int]], views: list[CandidateView],
-                     kept: list) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+                     kept: list) -> dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]]:
     """Parallel-strategy viewpoints (around the members' centroid) per multi-member cluster."""
-    par_pts: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-    for gi, cl in enumerate(clusters):
+    par_pts: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
+    for cl in clusters:
         if 2 <= len(cl) <= b.params.max_parallel_members:
             centre = np.mean([views[i].xy for i in cl], axis=0)
             r = min(kept[i][2] for i in cl)
             vps = viewpoints_around(centre, r, b.params.ring_fractions)
-            par_pts[gi] = (b.pts.add(vps), vps)
+            par_pts[tuple(cl)] = (b.pts.add(vps), vps)
     return par_pts
 
 
@@ -483,6 +560,13 @@ class _Groups:
         self.members_of.append(mem)
         self.pviews.append(pv)
 
+    def extend(self, other: _Groups) -> None:
+        self.groups += other.groups
+        self.entries += other.entries
+        self.rep += other.rep
+        self.members_of += other.members_of
+        self.pviews += other.pviews
+
 
 def _object_group(b: _Build, out: _Groups, ctx: VerifyContext, state: PlannerState,
                   mem: list[CandidateView], par: tuple[np.ndarray, np.ndarray] | None,
@@ -490,9 +574,6 @@ def _object_group(b: _Build, out: _Groups, ctx: VerifyContext, state: PlannerSta
                   line_of_sight_fn: LineOfSightFn | None, reachable: np.ndarray) -> None:
     """Verification plan (eq. (1), sequential / parallel) of one cluster from its entry."""
     tt = ctx.tt
-    for cv in mem:  # usable also needs the full matrix (e.g. asymmetric planners)
-        cv.usable &= reachable[cv.vp_idx]
-        cv.outer_idx = cv.outer_idx[reachable[cv.outer_idx]]
     ent = np.unique(np.concatenate([cv.outer_idx for cv in mem]))
     gid = "obj:" + "+".join(cv.id for cv in mem)
     if ent.size == 0:

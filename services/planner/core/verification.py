@@ -215,6 +215,9 @@ class _Bounds:
         self.a = [float(v) for v in a]
         self.p = [float(v) for v in p]
         self.give_up = [float(v) for v in give_up_s]
+        # (bit, a, 1 - P, give-up) in the static order: lb's loop reads one tuple per step
+        self._items = [(1 << x, self.a[x], 1.0 - self.p[x], self.give_up[x])
+                       for x in self.order]
 
     def lb(self, rem: int) -> float:
         """Lower bound on t*(y, rem) for any viewpoint y."""
@@ -222,12 +225,12 @@ class _Bounds:
             return 0.0
         total, q = 0.0, 1.0
         gmin = INF
-        for x in self.order:
-            if rem >> x & 1:
-                total += q * self.a[x]
-                q *= 1.0 - self.p[x]
-                if self.give_up[x] < gmin:
-                    gmin = self.give_up[x]
+        for bit, a, fail, give_up in self._items:
+            if rem & bit:
+                total += q * a
+                q *= fail
+                if give_up < gmin:
+                    gmin = give_up
         if q > 0.0:
             total += q * gmin
         return total
