@@ -549,6 +549,12 @@ class Executive:
         or by the hard-deadline guard's own estimate)."""
         left = sorted({g.id for g in plan.groups if g.value > 0.0} | self.deadline_dropped)
         if not left:
+            given_up = sorted(c.id for c in self.world.open_candidates(set())
+                              if c.id in self.excluded)
+            if given_up:  # still candidates, but every way to verify them failed
+                return ("nothing left worth observing (given up: " + ", ".join(given_up[:4])
+                        + (f" and {len(given_up) - 4} more" if len(given_up) > 4 else "")
+                        + ")")
             return "nothing left worth observing"
         kind = self.mission.loss.kind
         what = ", ".join(left[:4]) + (f" and {len(left) - 4} more" if len(left) > 4 else "")

@@ -86,3 +86,18 @@ def test_a_candidate_first_seen_on_the_way_home_is_planned(grid_msg) -> None:
     plans = [o.msg for o in outs if o.topic is schema.PLAN]
     assert plans and [g.id for g in plans[-1].groups] == ["obj:B-2"]
     assert commands(outs)[0].action == "move" and not ex.finishing
+
+
+def test_a_candidate_given_up_is_named_in_the_stop_reason(grid_msg) -> None:
+    # A-1 and C-1 verified, B-1 still a candidate but given up (every attempt failed): the
+    # summary must not say plainly "nothing left worth observing" while B-1 is unverified
+    ex = build_handler(["--scenario", "paper_fig10", "--loss", "none"])
+    ex.start()
+    ex.handle(status(1, 2, 5 * S, START))
+    ex.excluded.add("B-1")
+    outs = consistent(ex, grid_msg, 5 * S, regions={"entries": None},
+                      candidates={"states": {"A-1": 1, "C-1": 1}})
+    summary = [o.msg for o in outs if o.topic is schema.SUMMARY]
+    assert len(summary) == 1
+    reason = json.loads(summary[0].json)["stop_reason"]
+    assert reason == "nothing left worth observing (given up: B-1)"
