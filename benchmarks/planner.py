@@ -4,9 +4,9 @@ Reproduce:  python benchmarks/planner.py            (about a minute on 2 cores)
             python benchmarks/planner.py --quick    (fewer repetitions)
 Prints: paper_fig7b planning time (cold = empty look-up tables, warm = tables kept across
 replans as the planner node does; the paper reports ~900 ms), brute force vs exact DP at 6, 8
-and 10 groups (same instances, ratio), exact DP at 16 groups, anytime at 60 groups with its gap
-to the best known plan (best of longer seeded runs) and to its upper bound, and eq. (1) solve
-times for 24 viewpoints.
+and 10 groups (same instances, ratio), exact DP at 16 groups, and eq. (1) solve times for 24
+viewpoints. The anytime search at 60 groups (budget, gap to CP-SAT, bound) is benchmarked in
+benchmarks/anytime.py.
 """
 
 from __future__ import annotations
@@ -25,7 +25,6 @@ from services.planner.core import (  # noqa: E402
     AnalyticRecognitionModel,
     OrderProblem,
     VerificationTables,
-    anytime,
     brute_force,
     combine_belief,
     exact_dp,
@@ -100,18 +99,6 @@ def bench_search(reps: int) -> None:
     print(f"16 groups: exact DP {dp16 * 1e3:.0f} ms (target <= 1000 ms), U={r16.utility:.2f}")
 
 
-def bench_anytime(iters: int, seeds: int) -> None:
-    prob = random_problem(60, 7, 1200.0)
-    t, res = _timed(lambda: anytime(prob, np.random.default_rng(0), iters), 1)
-    best = res.utility
-    for s in range(1, seeds + 1):
-        best = max(best, anytime(prob, np.random.default_rng(s), 4 * iters).utility)
-    print(f"60 groups: anytime {iters} iterations {t:.2f} s, U={res.utility:.2f}, "
-          f"best known {best:.2f} (gap {best - res.utility:.2f} = "
-          f"{100 * (best - res.utility) / max(abs(best), 1e-9):.2f}%), "
-          f"upper bound {res.upper_bound:.2f} (certified gap {res.upper_bound - res.utility:.2f})")
-
-
 def bench_eq1(reps: int) -> None:
     model = AnalyticRecognitionModel()
     off, c_vv = free_space_pattern(3.0, 0.25)
@@ -134,7 +121,7 @@ def main() -> int:
     bench_fig7b(reps)
     bench_eq1(reps)
     bench_search(reps)
-    bench_anytime(20 if args.quick else 50, 2 if args.quick else 4)
+    print("anytime at 60 groups: python benchmarks/anytime.py")
     return 0
 
 

@@ -22,8 +22,15 @@ from services.planner.core import (
     solve_order,
     upper_bound,
 )
+from services.planner.core.search import (
+    CALL_WORK,
+    DEFAULT_MAX_WORK,
+    SearchBudget,
+    fractional_bound,
+    knapsack_bound,
+)
 
-from .helpers import random_order_problem
+from .helpers import dist_s, random_order_problem
 
 
 def _loss_for(i: int, rng: np.random.Generator) -> Loss:
@@ -126,3 +133,109 @@ def test_dp_refuses_too_many_groups():
     rng = np.random.default_rng(0)
     with pytest.raises(ValueError):
         exact_dp(random_order_problem(19, rng, loss_l1()))
+
+
+# --- anytime budget, early exit and the upper bound -------------------------------------
+
+
+def _grid_problem(n: int, seed: int, loss: Loss) -> OrderProblem:
+    """benchmarks/planner.py's random_problem: n groups in a square of side 4 sqrt(n) m."""
+    rng = np.random.default_rng(seed)
+    side = 4.0 * np.sqrt(n)
+    pts, s = rng.uniform(0, side, (n, 2)), rng.uniform(0, side, 2)
+    return OrderProblem(rng.uniform(10, 100, n), rng.uniform(5, 30, n),
+                        dist_s(s[None], pts)[0], dist_s(pts, s[None])[:, 0], dist_s(pts, pts),
+                        0.0, 0.0, loss)
+
+
+class _FakeClock:
+    """A clock that advances by a fixed step every time it is read."""
+
+    def __init__(self, step_s: float) -> None:
+        self.now_s, self.step_s = 0.0, step_s
+
+    def __call__(self) -> float:
+        self.now_s += self.step_s
+        return self.now_s
+
+
+def test_upper_bound_is_valid_and_tighter_than_the_fractional_one():
+    rng = np.random.default_rng(77)
+    closed: dict[str, list[float]] = {}
+    for i in range(320):
+        n = int(rng.integers(0, 11))
+        prob = random_order_problem(n, rng, _loss_for(i, rng))
+        opt = exact_dp(prob).utility
+        kb, fb, ub = knapsack_bound(prob), fractional_bound(prob), upper_bound(prob)
+        tol = 1e-7 * max(1.0, abs(opt)) if math.isfinite(opt) else 0.0
+        assert kb >= opt - tol and fb >= opt - tol and ub >= opt - tol, (i, opt, kb, fb)
+        assert ub <= fb and kb <= fb + 1e-9 * max(1.0, abs(fb)), (i, kb, fb)
+        if math.isfinite(opt) and fb - opt > 1e-6 * max(1.0, abs(opt)):
+            closed.setdefault(prob.loss.kind, []).append((fb - ub) / (fb - opt))
+    means = {k: float(np.mean(v)) for k, v in closed.items()}
+    print(f"\nshare of the fractional bound's gap to the optimum closed: {means}")
+    assert set(means) == {"soft", "hard", "table"}  # loss none: both bounds are exact
+    assert all(m > 0.3 for m in means.values()), means
+
+
+def test_bound_is_exact_without_deadline_and_tighter_with_one():
+    prob = _grid_problem(60, 7, loss_l1())
+    assert knapsack_bound(prob) == pytest.approx(float(prob.values.sum()))
+    hard = _grid_problem(60, 7, loss_l3(1200.0))
+    assert knapsack_bound(hard) < fractional_bound(hard)
+
+
+def test_anytime_without_deadline_certifies_and_stops_early():
+    prob = _grid_problem(60, 7, loss_l1())
+    res = anytime(prob, np.random.default_rng(0), max_iters=200)
+    assert res.meta["stop"] == "certified" and res.exact
+    assert res.meta["iterations"] == 0  # the first local search already takes every group
+    assert res.meta["work"] < DEFAULT_MAX_WORK // 4
+    assert res.utility == pytest.approx(float(prob.values.sum()))
+    assert sorted(res.sequence) == list(range(60))
+
+
+def test_anytime_work_budget_stops_it_and_more_work_is_never_worse():
+    prob = _grid_problem(40, 3, loss_l3(700.0))
+    small = anytime(prob, np.random.default_rng(5), 10**6, budget=SearchBudget(max_work=300_000))
+    assert small.meta["stop"] == "work budget"
+    assert 300_000 <= small.meta["work"] < 300_000 + CALL_WORK + 40_000  # at most one call over
+    assert small.meta["evaluations"] < small.meta["work"]
+    big = anytime(prob, np.random.default_rng(5), 10**6, budget=SearchBudget(max_work=2_000_000))
+    assert big.meta["stop"] == "work budget" and big.meta["iterations"] > small.meta["iterations"]
+    assert big.utility >= small.utility  # the same trajectory, run longer
+    assert big.upper_bound >= big.utility
+
+
+def test_anytime_iterations_still_cap_it():
+    prob = _grid_problem(30, 4, loss_l2(500.0, 0.01))
+    res = anytime(prob, np.random.default_rng(0), max_iters=3)
+    assert res.meta["stop"] == "iterations" and res.meta["iterations"] == 3
+
+
+def test_anytime_injected_clock_stops_it_at_the_time_budget():
+    prob = _grid_problem(60, 8, loss_l3(1200.0))
+    clock = _FakeClock(0.01)  # every read advances 10 ms: 1 s is about 100 moves
+    res = anytime(prob, np.random.default_rng(0), 10**6,
+                  budget=SearchBudget(max_work=10**12, time_s=1.0, clock=clock))
+    assert res.meta["stop"] == "time budget"
+    assert 1.0 <= clock.now_s <= 1.0 + 0.05
+    assert res.upper_bound >= res.utility > -math.inf
+    with pytest.raises(ValueError):
+        SearchBudget(time_s=1.0)  # no clock: the core reads none of its own
+
+
+def test_anytime_is_deterministic_given_seed_and_work_budget():
+    prob = _grid_problem(45, 9, loss_l2(800.0, 0.01))
+    budget = SearchBudget(max_work=600_000)
+    a = solve_order(prob, "anytime", np.random.default_rng(3), 10**6, budget=budget)
+    b = solve_order(prob, "anytime", np.random.default_rng(3), 10**6, budget=budget)
+    assert a.sequence == b.sequence and a.utility == b.utility and a.meta == b.meta
+    c = solve_order(prob, "anytime", np.random.default_rng(4), 10**6, budget=budget)
+    assert c.meta["stop"] == "work budget"
+
+
+def test_anytime_empty_problem_is_certified():
+    prob = _grid_problem(0, 1, loss_l3(100.0))
+    res = anytime(prob, np.random.default_rng(0))
+    assert res.sequence == [] and res.exact and res.meta["stop"] == "certified"

@@ -11,14 +11,14 @@ from .order import OrderProblem
 from .plan import GroupSummary, NextAction, Plan, PlanStep
 from .planner import euclidean_travel_time_fn, plan_observations
 from .recognition import AnalyticRecognitionModel, combine_belief, uniform_belief
-from .search import anytime, brute_force, exact_dp, solve_order, upper_bound
+from .search import SearchBudget, anytime, brute_force, exact_dp, solve_order, upper_bound
 from .types import Candidate, ClassPrior, PlannerParams, PlannerState, Region
 from .verification import ChainSolver, make_eq1_problem, solve_bnb, solve_dp
 
 __all__ = [
     "AnalyticRecognitionModel", "Candidate", "ChainSolver", "ClassPrior", "GroupSummary",
     "Loss", "NextAction", "OrderProblem", "Plan", "PlanStep", "PlannerParams", "PlannerState",
-    "Region", "VerificationTables", "anytime", "brute_force", "cluster_candidates",
+    "Region", "SearchBudget", "VerificationTables", "anytime", "brute_force", "cluster_candidates",
     "combine_belief", "common_point", "euclidean_travel_time_fn", "exact_dp", "loss_l1",
     "loss_l2", "loss_l3", "loss_table", "make_eq1_problem", "make_loss", "plan_observations",
     "precompute_free_space", "solve_bnb", "solve_dp", "solve_order", "uniform_belief",

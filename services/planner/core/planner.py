@@ -59,7 +59,7 @@ from .recognition import (
     normalise_belief,
     uniform_belief,
 )
-from .search import SearchResult, early_value_order, solve_order
+from .search import SearchBudget, SearchResult, early_value_order, solve_order
 from .types import Candidate, PlannerParams, PlannerState, Region, finite_xy
 from .values import (
     mean_distance_in_region_m,
@@ -221,6 +221,7 @@ def plan_observations(
     rng: np.random.Generator | None = None,
     max_iters: int = 200,
     line_of_sight_fn: LineOfSightFn | None = None,
+    budget: SearchBudget | None = None,
 ) -> Plan:
     """Groups, their values and times, the best order under ``loss`` and the next action.
 
@@ -232,13 +233,16 @@ def plan_observations(
     time. Candidates the best plan still leaves out are then offered as one-look attempts
     (``params.one_look``, :func:`_one_look_group`) and the better plan kept again. Every
     pass shares one :class:`_Base` (points, travel times, views, regions) and the groups
-    of the clusters it does not change."""
+    of the clusters it does not change. ``budget``: the anytime order search's
+    (``search.SearchBudget``; beyond ``search.MAX_DP_GROUPS`` groups), default its work
+    budget."""
     base = _prepare_base(state, params, loss, travel_time_fn, p_recog_by_bin, tables,
                          line_of_sight_fn)
 
     def planned(split: set[str], looks: set[str] = frozenset()) -> tuple[Prepared, Plan]:
         prep = _assemble(base, split, looks)
-        return prep, plan_prepared(prep, method, rng, max_iters, params.early_value_order)
+        return prep, plan_prepared(prep, method, rng, max_iters, params.early_value_order,
+                                   budget)
 
     prep, plan = planned(set())
     split: set[str] = set()
@@ -270,14 +274,15 @@ def _better(a: Plan, b: Plan) -> bool:
 
 
 def plan_prepared(prep: Prepared, method: str = "auto", rng: np.random.Generator | None = None,
-                  max_iters: int = 200, early_value: bool = False) -> Plan:
+                  max_iters: int = 200, early_value: bool = False,
+                  budget: SearchBudget | None = None) -> Plan:
     """Order search and the Plan for a prepared state (``early_value``: under a deadline,
     the chosen set in the order that collects value earliest, ``search.early_value_order``)."""
     if prep.ctx is None:
         return Plan([], math.inf, 0.0, math.inf, math.inf, -math.inf,
                     prep.problem.loss.to_dict(), elapsed_s=0.0, method="none", exact=False,
                     dropped=prep.dropped, errors=prep.errors)
-    res = solve_order(prep.problem, method, rng, max_iters)
+    res = solve_order(prep.problem, method, rng, max_iters, budget=budget)
     if early_value:
         res = early_value_order(prep.problem, res)
     plan = build_plan(prep.problem, res, prep.groups, prep.problem.loss)
