@@ -7,10 +7,13 @@ when their subcommand runs, so ``eis info`` does not pay for PyBullet or OpenCV.
 from __future__ import annotations
 
 import atexit
+import contextlib
 import importlib
 import os
 import sys
+import threading
 from pathlib import Path
+from typing import NoReturn
 
 from services.bus.ros_graph import DistroError
 from services.bus.schema import OPTIONAL_SERVICES, SERVICES
@@ -105,7 +108,33 @@ def _service_help() -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Dispatch ``eis COMMAND ...``."""
+    """Dispatch ``eis COMMAND ...``; as the process's entry point (``argv`` None: the ``eis``
+    script, ``python -m services.cli``) it then ends the process (:func:`exit_now`)."""
+    code = _dispatch(argv)
+    if argv is None:
+        exit_now(code)
+    return code
+
+
+def exit_now(code: int) -> NoReturn:
+    """End this process with ``code``, skipping the interpreter's teardown of every module:
+    0.3-0.6 s of CPU in a process that loaded SciPy and matplotlib, which ``eis up`` waits
+    for at each stop and ``eis replay`` pays at its end. What a normal exit does that matters
+    is kept: the atexit handlers run (logging's flush, the modules report) and stdout and
+    stderr are flushed. With another non-daemon thread still running it exits normally
+    instead (that thread would be killed)."""
+    main_thread = threading.main_thread()
+    if any(t is not main_thread and t.is_alive() and not t.daemon
+           for t in threading.enumerate()):
+        sys.exit(code)
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(code)
+
+
+def _dispatch(argv: list[str] | None) -> int:
     die_with_parent()  # a child of `eis up` dies with it (a no-op otherwise)
     args = list(sys.argv[1:] if argv is None else argv)
     _report_modules_at_exit(args)

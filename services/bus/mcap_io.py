@@ -503,8 +503,8 @@ def _file_metadata(path: Path) -> dict[str, dict[str, str]]:
     with _open_recording(path) as stream:
         _read_header(stream, path)
         stream.seek(0)
-        try:
-            for record in StreamReader(stream, skip_magic=False).records:
+        try:  # metadata is never inside a chunk: chunks are skipped, not decompressed
+            for record in StreamReader(stream, skip_magic=False, emit_chunks=True).records:
                 if isinstance(record, Metadata):
                     found[record.name] = dict(record.metadata)
         except Exception as exc:  # a cut or damaged tail: keep what was read before it

@@ -31,6 +31,7 @@ TAIL_LINES = 20
 PARENT_ENV = "EIS_PARENT_PID"
 PR_SET_PDEATHSIG = 1
 REAPER_GRACE_S = 5.0
+_OUTPUT_LOCK = threading.Lock()  # one line at a time from every child's log pump
 
 
 def die_with_parent() -> None:
@@ -137,8 +138,8 @@ class ServiceProcess:
         self.tail: collections.deque[str] = collections.deque(maxlen=TAIL_LINES)
         self._out = out if out is not None else sys.stdout
         self._on_line = on_line
-        self._lock = threading.Lock()
         self._reaper = reaper
+        self._terminated = False
         self.proc = subprocess.Popen(
             self.argv,
             stdout=subprocess.PIPE,
@@ -160,7 +161,7 @@ class ServiceProcess:
         for line in self.proc.stdout:
             line = line.rstrip("\n")
             self.tail.append(line)
-            with self._lock:
+            with _OUTPUT_LOCK:  # children stop together: their last lines must not mix
                 print(f"[{self.name}] {line}", file=self._out, flush=True)
             if self._on_line is not None:
                 self._on_line(self.name, line)
@@ -170,10 +171,17 @@ class ServiceProcess:
         """None while running."""
         return self.proc.poll()
 
-    def stop(self, timeout_s: float = 5.0) -> int:
-        """SIGTERM, then SIGKILL after ``timeout_s``; returns the exit code."""
-        if self.proc.poll() is None:
+    def terminate(self) -> None:
+        """Send SIGTERM (once) without waiting: :meth:`stop` then waits."""
+        if self.proc.poll() is None and not self._terminated:
+            self._terminated = True
             self._signal(signal.SIGTERM)
+
+    def stop(self, timeout_s: float = 5.0) -> int:
+        """SIGTERM (unless :meth:`terminate` sent it), then SIGKILL after ``timeout_s``;
+        returns the exit code."""
+        if self.proc.poll() is None:
+            self.terminate()
             try:
                 self.proc.wait(timeout=timeout_s)
             except subprocess.TimeoutExpired:
@@ -200,11 +208,20 @@ def first_dead(processes: Sequence[ServiceProcess]) -> ServiceProcess | None:
     return None
 
 
-def stop_all(processes: Sequence[ServiceProcess], timeout_s: float = 5.0) -> dict[str, int]:
-    """Stop every process, last started first; returns their exit codes."""
-    codes: dict[str, int] = {}
-    for proc in reversed(processes):
-        codes[proc.name] = proc.stop(timeout_s)
+def stop_all(processes: Sequence[ServiceProcess], timeout_s: float = 5.0,
+             last: Sequence[str] = ()) -> dict[str, int]:
+    """Stop every process; returns their exit codes. Those not named in ``last`` are
+    stopped together (SIGTERM to each, then waited for, each within ``timeout_s``), so the
+    stop takes as long as the slowest of them, not their sum; then those named in ``last``,
+    one after the other in that order."""
+    early = [p for p in processes if p.name not in last]
+    for proc in early:
+        proc.terminate()
+    codes = {proc.name: proc.stop(timeout_s) for proc in early}
+    for name in last:
+        for proc in processes:
+            if proc.name == name:
+                codes[proc.name] = proc.stop(timeout_s)
     return codes
 
 

@@ -69,13 +69,15 @@ ACTION_COLOURS = {"move": "0.6", "look_around": "tab:cyan", "observe": "tab:gree
                   "verify": "tab:blue", "stop": "tab:red"}
 
 
-def _pyplot() -> Any:
-    import matplotlib
+def _figure(figsize: tuple[float, float], dpi: int) -> Any:
+    """A matplotlib Figure on its own Agg canvas: no pyplot (no global figure registry, no
+    backend selection), so drawing is safe in a thread beside the launcher's shutdown."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    fig = Figure(figsize=figsize, dpi=dpi)
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def map_rgb(grid: np.ndarray) -> np.ndarray:
@@ -114,28 +116,30 @@ def _draw_findings(ax: Any, document: dict[str, Any]) -> None:
                         ha="center", va="center", fontsize=11)
 
 
-def _map_legend(ax: Any, plt: Any) -> None:
+def _map_legend(ax: Any) -> None:
+    from matplotlib.lines import Line2D
+
     def square(colour: Any, label: str) -> Any:
-        return plt.Line2D([], [], ls="", marker="s", ms=9, mfc=colour, mec="k", label=label)
+        return Line2D([], [], ls="", marker="s", ms=9, mfc=colour, mec="k", label=label)
 
     def ring(colour: str, label: str) -> Any:
-        return plt.Line2D([], [], ls="", marker="o", mfc="none", mec=colour, mew=2, label=label)
+        return Line2D([], [], ls="", marker="o", mfc="none", mec=colour, mew=2, label=label)
 
     handles = [square(FREE_RGB, "free"), square(OCCUPIED_RGB, "occupied"),
-               square(UNKNOWN_RGB, "unknown"), plt.Line2D([], [], color="red", label="robot path"),
+               square(UNKNOWN_RGB, "unknown"), Line2D([], [], color="red", label="robot path"),
                ring(CANDIDATE_COLOUR, "candidate"), ring(VERIFIED_COLOUR, "verified"),
-               plt.Line2D([], [], ls="", marker="$1$", color=ORDER_COLOUR, label="observation")]
+               Line2D([], [], ls="", marker="$1$", color=ORDER_COLOUR, label="observation")]
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
 
 
 def draw_summary(document: dict[str, Any], grid_msg: Any | None, png: Path) -> None:
     """Draw summary.png (see the module docstring)."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(7, 5.8), dpi=110)
+    fig = _figure((7, 5.8), 110)
+    ax = fig.subplots()
     if grid_msg is not None:
         _draw_map(ax, grid_msg)
     _draw_findings(ax, document)
-    _map_legend(ax, plt)
+    _map_legend(ax)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal")
@@ -145,7 +149,6 @@ def draw_summary(document: dict[str, Any], grid_msg: Any | None, png: Path) -> N
                  f"{document.get('total_time_s', 0):.0f} s", fontsize=10)
     fig.tight_layout()
     fig.savefig(png)
-    plt.close(fig)
 
 
 @dataclass(frozen=True)
@@ -162,21 +165,29 @@ def mission_facts(out_dir: Path) -> MissionFacts:
     recorded in ``out_dir/recording.mcap``: the mission file the planner was started with
     (its recorded flags); empty facts if they cannot be read."""
     try:
-        import json
-
         from services.bus.mcap_io import read_metadata
-        from services.mission.load import mission_from_args
-        from services.planner.node import parse_args
 
-        meta = read_metadata(out_dir / "recording.mcap")
-        argv = meta["eis.services"]["planner"]
-        args = parse_args(json.loads(argv) if isinstance(argv, str) else list(argv))
-        planner = mission_from_args(args).planner
-        values = {name: float(c.value) for name, c in mission_from_args(args).catalog.items()}
-        t_limit = planner.t_limit_s if args.t_limit is None else float(args.t_limit)
-        k_limit = planner.k_limit if args.k_limit is None else float(args.k_limit)
+        argv = read_metadata(out_dir / "recording.mcap")["eis.services"]["planner"]
+        return planner_facts(json.loads(argv) if isinstance(argv, str) else list(argv))
+    except Exception:  # no recording, no metadata: draw without
+        return MissionFacts()
+
+
+def planner_facts(argv: list[str]) -> MissionFacts:
+    """The :class:`MissionFacts` of a planner started with ``argv`` (``eis service planner``
+    flags: its mission file, ``--t-limit``, ``--k-limit``); empty facts if they cannot be
+    read (a mission that moved)."""
+    try:
+        from services.mission.load import mission_from_args
+        from services.planner.args import parse_args
+
+        args = parse_args(argv)
+        mission = mission_from_args(args)
+        values = {name: float(c.value) for name, c in mission.catalog.items()}
+        t_limit = mission.planner.t_limit_s if args.t_limit is None else float(args.t_limit)
+        k_limit = mission.planner.k_limit if args.k_limit is None else float(args.k_limit)
         return MissionFacts(t_limit, float(k_limit), values)
-    except Exception:  # no recording, no metadata, a mission that moved: draw without
+    except (Exception, SystemExit):  # SystemExit: argparse refusing the flags
         return MissionFacts()
 
 
@@ -298,14 +309,15 @@ def _draw_value(ax: Any, document: dict[str, Any], facts: MissionFacts, end_s: f
 
 def draw_timeline(document: dict[str, Any], facts: MissionFacts, png: Path) -> None:
     """Draw timeline.png (see the module docstring)."""
-    plt = _pyplot()
+    from matplotlib.patches import Rectangle
+
     total = _number(document.get("total_time_s")) or 0.0
     ends = [e for _, e, _ in timed_steps(document)] + [e for _, e, _ in _plan_rows(document)]
     end_s = max([total, facts.t_limit_s or 0.0, *ends]) * 1.05 or 1.0
     rows = len(_plan_rows(document))
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 4.6 + 0.3 * rows), dpi=110,
-                                      sharex=True,
-                                      gridspec_kw={"height_ratios": [0.8 + 0.35 * rows, 2]})
+    fig = _figure((9, 4.6 + 0.3 * rows), 110)
+    top, bottom = fig.subplots(2, 1, sharex=True,
+                               gridspec_kw={"height_ratios": [0.8 + 0.35 * rows, 2]})
     used = _draw_actions(top, document)
     _draw_value(bottom, document, facts, end_s)
     for ax in (top, bottom):
@@ -318,7 +330,7 @@ def draw_timeline(document: dict[str, Any], facts: MissionFacts, png: Path) -> N
         bottom.text(facts.t_limit_s, bottom.get_ylim()[1], f" t_limit {facts.t_limit_s:g} s"
                     f"{unused}", color="red", va="top", fontsize=8)
     bottom.text(total, bottom.get_ylim()[0], " summary", va="bottom", fontsize=8)
-    handles = [plt.Rectangle((0, 0), 1, 1, color=ACTION_COLOURS.get(a, "0.8"), label=a)
+    handles = [Rectangle((0, 0), 1, 1, color=ACTION_COLOURS.get(a, "0.8"), label=a)
                for a in used]
     top.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7,
                title="actions", title_fontsize=7)
@@ -327,12 +339,13 @@ def draw_timeline(document: dict[str, Any], facts: MissionFacts, png: Path) -> N
                   f"{len(document.get('verified', []))} verified in {total:.0f} s", fontsize=10)
     fig.tight_layout()
     fig.savefig(png)
-    plt.close(fig)
 
 
-def write_summary_files(out_dir: Path, summary_msg: Any, grid_msg: Any | None) -> list[Path]:
+def write_summary_files(out_dir: Path, summary_msg: Any, grid_msg: Any | None,
+                        facts: MissionFacts | None = None) -> list[Path]:
     """summary.json (with the map entry filled in), map.pgm/.yaml, summary.png and
-    timeline.png."""
+    timeline.png; ``facts`` for the timeline (default: read from the recording in
+    ``out_dir``, :func:`mission_facts`)."""
     document = json.loads(summary_msg.json)
     written: list[Path] = []
     if grid_msg is not None:
@@ -342,5 +355,5 @@ def write_summary_files(out_dir: Path, summary_msg: Any, grid_msg: Any | None) -
     path.write_text(json.dumps(document, indent=2) + "\n")
     png, timeline = out_dir / "summary.png", out_dir / "timeline.png"
     draw_summary(document, grid_msg, png)
-    draw_timeline(document, mission_facts(out_dir), timeline)
+    draw_timeline(document, facts if facts is not None else mission_facts(out_dir), timeline)
     return [path, png, timeline, *written]

@@ -30,6 +30,7 @@ import socket
 import sys
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import NoReturn, TextIO
@@ -44,7 +45,7 @@ from services.bus.zenoh_bus import Bus, BusConfig, Inbox, Publisher
 from services.launch import credentials
 from services.launch.estop import ENDPOINT_FILE
 from services.launch.processes import Reaper, ServiceProcess, first_dead, stop_all, wait_until
-from services.launch.summary_files import write_summary_files
+from services.launch.summary_files import planner_facts, write_summary_files
 
 log = logging.getLogger("up")
 
@@ -58,6 +59,10 @@ MAX_RESTARTS = 3  # per service and mission
 RESTART_BACKOFF_S = 0.5  # doubled after each restart
 ESTOP_MATCH_S = 1.0  # how long a failing launcher waits for robot_io's e-stop subscriber
 ESTOP_HALT_S = 0.5  # what robot_io gets to halt on the e-stop before it is stopped
+# stopped after the rest, in this order: the recorder once every publisher has exited (it has
+# then received what they sent, and drains it to the file), the hub last (every session
+# closes while it still routes); the others are stopped together
+STOP_LAST = (schema.RECORDER, "hub")
 
 
 class _OneLineParser(argparse.ArgumentParser):
@@ -285,6 +290,7 @@ def run(args: argparse.Namespace) -> int:
     procs = [ServiceProcess("hub", trust.hub_argv(), env=trust.env(None), out=out,
                             reaper=reaper)]
     try:
+        codec.typestore()  # load the message types once, while the hub starts
         if not wait_until(lambda: port_open(port) or procs[0].returncode is not None, 20):
             return _failed(procs, procs[0], "the hub did not start listening")
         with Bus(trust.bus_config(schema.OPERATOR), "launcher") as bus:
@@ -314,11 +320,15 @@ def run(args: argparse.Namespace) -> int:
             if summary is None:
                 log.error("no summary: %s", "interrupted" if stop.is_set() else "timed out")
                 halt_robot(procs, estop)
-                stop_all(procs)
+                stop_all(procs, last=STOP_LAST)
                 return 1
-            time.sleep(0.5)  # let the recorder take the last messages
-        codes = stop_all(procs)
-        written = write_summary_files(out_dir, summary, latest.get(schema.MAP.name))
+        # the summary files are drawn while the stack stops (that is mostly waiting for exits)
+        planner_argv = service_argv("planner", args, out_dir)[2:]
+        with ThreadPoolExecutor(1, thread_name_prefix="summary-files") as pool:
+            drawing = pool.submit(_write_summary_files, out_dir, summary,
+                                  latest.get(schema.MAP.name), planner_argv)
+            codes = stop_all(procs, last=STOP_LAST)
+            written = drawing.result()
         bad = {n: c for n, c in codes.items() if c not in (0, -15)}
         if bad:
             log.warning("services exited with non-zero codes at stop: %s", bad)
@@ -327,11 +337,18 @@ def run(args: argparse.Namespace) -> int:
             print(f"wrote {path}")
         return 0
     finally:
-        stop_all(procs)
+        stop_all(procs, last=STOP_LAST)
         reaper.close()
         trust.close()
         if out is not sys.stdout:
             out.close()
+
+
+def _write_summary_files(out_dir: Path, summary: object, grid: object | None,
+                         planner_argv: list[str]) -> list[Path]:
+    """The summary files, the timeline's deadline and class values from the flags the planner
+    was started with (what the recording's ``eis.services`` metadata says too)."""
+    return write_summary_files(out_dir, summary, grid, planner_facts(planner_argv))
 
 
 def start_viewer(args: argparse.Namespace, trust: Trust, out: TextIO, reaper: Reaper,
@@ -479,7 +496,7 @@ def _failed(
 ) -> int:
     code = dead.returncode
     halt_robot(procs, estop)
-    stop_all(procs)
+    stop_all(procs, last=STOP_LAST)
     tail = "\n".join(f"    {line}" for line in dead.tail) or "    (no output)"
     print(
         f"eis up: service '{dead.name}' failed (exit code {code}): {why}\n"
@@ -501,5 +518,4 @@ def main(argv: list[str]) -> int:
     except MissionError as exc:  # a bad mission file: one line naming the key or file
         print(f"eis up: {exc}", file=sys.stderr)
         return 2
-    codec.typestore()  # load message types once, before the stack starts
     return run(args)

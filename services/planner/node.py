@@ -20,18 +20,17 @@ world model: it is logged once, counted in ``rejected`` and the newest valid map
 
 from __future__ import annotations
 
-import argparse
 import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from services.bus import limits, schema
-from services.bus.cli_args import add_bus_args
 from services.bus.node_runner import Output, Rejections, service_main
 from services.bus.zenoh_bus import Received
-from services.mission.load import add_mission_args, appearance_model, mission_from_args
+from services.mission.load import appearance_model, mission_from_args
 from services.mission.types import Mission as MissionFile
+from services.planner.args import LOCKSTEP_PLANNING_CHARGE_S, parse_args
 from services.planner.core import ClassPrior, make_loss
 from services.planner.core.frontiers import FrontierParams
 from services.planner.core.motion import MotionModel, look_around_pans
@@ -41,9 +40,7 @@ from services.planner.world_model import WorldModel
 
 log = logging.getLogger("planner")
 
-LOCKSTEP_PLANNING_CHARGE_S = 0.5
 UNKNOWN_CELL_M = 0.05  # the mapper's cell size: how far a hidden wall may be from a cell centre
-PLANNERS = ("eis", "greedy")
 
 
 class MapCheck:
@@ -100,23 +97,6 @@ def look_rings(m: MissionFile) -> tuple[float, ...]:
         if m.catalog else 0.175
     near_m = max(cam.height_m - half_height, 0.0) / math.tan(down)
     return (near_m + 0.3, near_m + 1.0)
-
-
-def parse_args(argv: list[str]) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="eis service planner", description=__doc__.split("\n")[0])
-    add_mission_args(p, default="paper_fig10")
-    p.add_argument("--loss", default=None,
-                   help="none|soft|hard (or L1|L2|L3; default: the mission's [planner] loss)")
-    p.add_argument("--t-limit", type=float, default=None, help="deadline t_limit in s")
-    p.add_argument("--k-limit", type=float, default=None, help="soft-deadline k_limit")
-    p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
-    p.add_argument("--planner", choices=PLANNERS, default="eis",
-                   help="eis: the paper's planner; greedy: nearest candidate / frontier baseline")
-    p.add_argument("--planning-charge-s", type=float, default=None,
-                   help=f"sim s charged per planning cycle (lockstep default "
-                        f"{LOCKSTEP_PLANNING_CHARGE_S}; realtime: 0, planning takes real time)")
-    add_bus_args(p)
-    return p.parse_args(argv)
 
 
 def build_handler(argv: list[str]) -> Executive:

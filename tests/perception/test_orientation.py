@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
-from filterpy.discrete_bayes import update as fp_update
+import pytest
 
 from services.perception.core.boxgeom import bin_of_yaw, look_at_rotations
 from services.perception.core.camera import CameraPose, Intrinsics
 from services.perception.core.orientation import (
     OrientationConfig,
+    bayes_update,
     bin_log_likelihood,
     noise_log_likelihood,
     surface_geometry,
@@ -41,10 +42,15 @@ def _views(rng, centre, n, r_lo=1.0, r_hi=2.0):
 
 
 def test_update_is_filterpy_discrete_bayes_with_floor():
+    fp_update = pytest.importorskip("filterpy.discrete_bayes").update
     prior = np.random.default_rng(0).dirichlet(np.ones(8))
     ll = np.log(np.random.default_rng(1).uniform(0.01, 1, 8))
     post = update_belief(prior, ll)
     ref = fp_update(np.exp(ll - ll.max()), prior)
+    for seed in range(20):  # bayes_update is filterpy's, bit for bit
+        rng = np.random.default_rng(seed)
+        lik, pri = rng.uniform(0, 1, 8), rng.dirichlet(np.ones(8))
+        assert bayes_update(lik, pri.copy()).tobytes() == fp_update(lik, pri.copy()).tobytes()
     np.testing.assert_allclose(post, np.maximum(ref, 1e-4) / np.maximum(ref, 1e-4).sum())
     extreme = update_belief(prior, np.r_[0.0, np.full(7, -1e4)])
     assert extreme.min() > 0 and abs(extreme.sum() - 1) < 1e-12

@@ -3,9 +3,15 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from services.perception.core.detection import Detection
-from services.perception.core.tracker import Tracker, TrackerConfig, measurement_cov
+from services.perception.core.tracker import (
+    StaticKalmanFilter,
+    Tracker,
+    TrackerConfig,
+    measurement_cov,
+)
 
 
 def _det(name, pos, cam=(0.0, 0.0, 1.4)):
@@ -14,6 +20,25 @@ def _det(name, pos, cam=(0.0, 0.0, 1.4)):
     r = float(np.linalg.norm(ray))
     return Detection(name, (0, 0, 10, 10), (5.0, 5.0), 100, float(np.arctan2(ray[1], ray[0])), 0.0,
                      r, r, r, pos, ray / r, False)
+
+
+def test_static_filter_is_filterpys_kalman_filter_bit_for_bit():
+    kalman = pytest.importorskip("filterpy.kalman")
+    rng = np.random.default_rng(3)
+    cfg = TrackerConfig()
+    x0 = rng.normal(0, 2, (3, 1))
+    p0 = measurement_cov(rng.normal(0, 1, 3), 2.0, cfg)
+    ref = kalman.KalmanFilter(dim_x=3, dim_z=3)
+    ref.x, ref.F, ref.H, ref.P, ref.Q = x0.copy(), np.eye(3), np.eye(3), p0.copy(), np.eye(3) * 1e-6
+    ours = StaticKalmanFilter(x0.copy(), p0.copy(), np.eye(3) * 1e-6)
+    for _ in range(30):
+        z = rng.normal(0, 2, (3, 1))
+        r = measurement_cov(rng.normal(0, 1, 3), float(rng.uniform(0.5, 5)), cfg, 0.1)
+        ref.predict()
+        ref.update(z, R=r)
+        ours.predict()
+        ours.update(z, R=r)
+        assert ours.x.tobytes() == ref.x.tobytes() and ours.P.tobytes() == ref.P.tobytes()
 
 
 def test_fusion_converges_to_truth_and_ids_are_deterministic():

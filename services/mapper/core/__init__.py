@@ -2,27 +2,67 @@
 
 No bus, no clock, no global state. See ``mapper_core.MapperCore`` for the composition the node
 uses; ``travel_time`` is also the library the planner calls on the /map it receives.
+
+The names below are imported on first use (PEP 562), so the planner, which needs
+``grid_map``, ``room``, ``travel_time`` and ``visibility``, does not load the mapper's own
+pipeline (log-odds grid, ray tracing, regions and OpenCV) with them.
 """
 
-from .grid_map import (
-    OCCUPIED_MIN,
-    GridGeometry,
-    MapFormatError,
-    OccupancyMap,
-    from_ros_occupancy,
-)
-from .mapper_core import MapperConfig, MapperCore
-from .metrics import free_space_iou, occupied_precision
-from .occupancy_grid import LogOddsGrid, LogOddsParams, ScanCounters, ScanResult
-from .regions import RegionParams, RegionStats, UnknownRegion, find_unknown_regions
-from .room import polygon_mask
-from .travel_time import (
-    QueryCounters,
-    TravelTimeField,
-    shortest_path,
-    travel_time_matrix,
-    traversable_mask,
-)
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from .grid_map import (
+        OCCUPIED_MIN,
+        GridGeometry,
+        MapFormatError,
+        OccupancyMap,
+        from_ros_occupancy,
+    )
+    from .mapper_core import MapperConfig, MapperCore
+    from .metrics import free_space_iou, occupied_precision
+    from .occupancy_grid import LogOddsGrid, LogOddsParams, ScanCounters, ScanResult
+    from .regions import RegionParams, RegionStats, UnknownRegion, find_unknown_regions
+    from .room import polygon_mask
+    from .travel_time import (
+        QueryCounters,
+        TravelTimeField,
+        shortest_path,
+        travel_time_matrix,
+        traversable_mask,
+    )
+
+# submodule -> the names it exports here
+_MODULES: dict[str, tuple[str, ...]] = {
+    "grid_map": ("OCCUPIED_MIN", "GridGeometry", "MapFormatError", "OccupancyMap",
+                 "from_ros_occupancy"),
+    "mapper_core": ("MapperConfig", "MapperCore"),
+    "metrics": ("free_space_iou", "occupied_precision"),
+    "occupancy_grid": ("LogOddsGrid", "LogOddsParams", "ScanCounters", "ScanResult"),
+    "regions": ("RegionParams", "RegionStats", "UnknownRegion", "find_unknown_regions"),
+    "room": ("polygon_mask",),
+    "travel_time": ("QueryCounters", "TravelTimeField", "shortest_path", "travel_time_matrix",
+                    "traversable_mask"),
+}
+_EXPORTS: dict[str, str] = {name: module for module, names in _MODULES.items()
+                            for name in names}
+
+
+def __getattr__(name: str) -> Any:
+    """Import an exported name's submodule when the name is first used."""
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))
+
 
 __all__ = [
     "OCCUPIED_MIN", "GridGeometry", "LogOddsGrid", "LogOddsParams", "MapFormatError",

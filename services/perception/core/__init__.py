@@ -4,14 +4,58 @@ orientation belief and P_recog (paper Sec. III). No Zenoh, no clock, no global s
 Per image the perception node calls ``PerceptionCore.process_frame``; the planner calls
 ``p_recog`` / ``p_recog_by_bin`` with the candidate's published orientation belief and the
 shipped ``AppearanceModel.load()``.
+
+The names below are imported on first use (PEP 562), so a process that needs one submodule
+(the planner: ``appearance`` and ``recognition``) does not load the whole pipeline (OpenCV,
+the tracker's filter, SciPy's optimisers) with it.
 """
 
-from .appearance import AppearanceModel
-from .camera import CameraPose, Intrinsics
-from .images import InputError
-from .pipeline import FrameResult, Observation, PerceptionConfig, PerceptionCore
-from .recognition import p_recog, p_recog_at_yaw, p_recog_by_bin
-from .tracker import CANDIDATE, REJECTED, VERIFIED, Track
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from .appearance import AppearanceModel
+    from .camera import CameraPose, Intrinsics
+    from .images import InputError
+    from .pipeline import FrameResult, Observation, PerceptionConfig, PerceptionCore
+    from .recognition import p_recog, p_recog_at_yaw, p_recog_by_bin
+    from .tracker import CANDIDATE, REJECTED, VERIFIED, Track
+
+# exported name -> the submodule that defines it
+_EXPORTS: dict[str, str] = {
+    "AppearanceModel": "appearance",
+    "CameraPose": "camera",
+    "Intrinsics": "camera",
+    "InputError": "images",
+    "FrameResult": "pipeline",
+    "Observation": "pipeline",
+    "PerceptionConfig": "pipeline",
+    "PerceptionCore": "pipeline",
+    "p_recog": "recognition",
+    "p_recog_at_yaw": "recognition",
+    "p_recog_by_bin": "recognition",
+    "CANDIDATE": "tracker",
+    "REJECTED": "tracker",
+    "VERIFIED": "tracker",
+    "Track": "tracker",
+}
+
+
+def __getattr__(name: str) -> Any:
+    """Import an exported name's submodule when the name is first used."""
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))
+
 
 __all__ = [
     "CANDIDATE",

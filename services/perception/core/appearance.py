@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy import optimize, special
+from scipy import special
 
 from .boxgeom import N_FACES
 
@@ -372,6 +372,8 @@ def fit_class_model(
         [np.log(20.0)],
         [0.0, 1.0],
     ])
+    from scipy import optimize  # only fitting needs it (calibration), not a service's start
+
     res = optimize.minimize(nll, theta0, method="L-BFGS-B",
                             options={"maxiter": 5000, "maxfun": 400000})
     b, f, h, hs, lv, lr, z = np.split(res.x, cuts)

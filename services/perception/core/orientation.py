@@ -24,7 +24,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.discrete_bayes import update as bayes_update
 from scipy.special import logsumexp, ndtr
 
 from .appearance import AppearanceModel
@@ -98,10 +97,18 @@ def noise_log_likelihood(scores: np.ndarray, model: AppearanceModel) -> float:
     return float(model.noise_log_pmf(np.asarray(scores, dtype=float)).sum())
 
 
+def bayes_update(likelihood: np.ndarray, prior: np.ndarray) -> np.ndarray:
+    """filterpy's ``discrete_bayes.update``, the same operations (prior x likelihood over its
+    Python ``sum``): importing filterpy would load ``scipy.stats`` for these two lines."""
+    posterior = prior * likelihood
+    posterior /= sum(np.asarray(posterior, dtype=float))
+    return posterior
+
+
 def update_belief(
     prior8: np.ndarray, log_lik8: np.ndarray, cfg: OrientationConfig | None = None
 ) -> np.ndarray:
-    """Posterior over the 8 bins (filterpy discrete Bayes), floored and renormalised."""
+    """Posterior over the 8 bins (discrete Bayes), floored and renormalised."""
     c = cfg or OrientationConfig()
     ll = c.temper * np.asarray(log_lik8, dtype=float)
     lik = np.exp(ll - np.max(ll))

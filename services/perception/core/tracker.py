@@ -1,15 +1,16 @@
 """Candidate tracks: association of detections across images and position fusion.
 
-One filterpy ``KalmanFilter`` per candidate with a static-object model (state = 3D centre in
-the map frame, F = I). Measurement covariance (``measurement_cov``): along the viewing ray
-sigma = a + b r^2 (depth noise, surface -> centre push), across it c + d r^2 (bearing,
-blob centroid); a partial view (blob cut by the image border or partly hidden) adds an
-isotropic ``partial_sigma_frac`` x the class's largest side, because the centre of the
-visible part can be anywhere on the box. The filter's own P is the detections' information
-(F = I, tiny Q), so a track averages its views' random error and partial views weigh little;
-but views share a systematic error that averaging does not remove, so wherever the track's
-uncertainty is used (the gate, ``Track.covariance_m2``) P is floored at ``sigma_floor_m`` per
-axis: the track is never more confident than the detector's measured systematic error.
+One Kalman filter per candidate with a static-object model (state = 3D centre in the map
+frame, F = H = I; :class:`StaticKalmanFilter`, filterpy's ``KalmanFilter`` equations).
+Measurement covariance (``measurement_cov``): along the viewing ray sigma = a + b r^2 (depth
+noise, surface -> centre push), across it c + d r^2 (bearing, blob centroid); a partial view
+(blob cut by the image border or partly hidden) adds an isotropic ``partial_sigma_frac`` x
+the class's largest side, because the centre of the visible part can be anywhere on the box.
+The filter's own P is the detections' information (F = I, tiny Q), so a track averages its
+views' random error and partial views weigh little; but views share a systematic error that
+averaging does not remove, so wherever the track's uncertainty is used (the gate,
+``Track.covariance_m2``) P is floored at ``sigma_floor_m`` per axis: the track is never more
+confident than the detector's measured systematic error.
 
 Association is per class, by a Mahalanobis gate (chi-square, 3 dof) or, whatever the
 covariances say, when horizontally closer than the class's ``radius_m``: the smallest side of
@@ -52,7 +53,6 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 from scipy.optimize import linear_sum_assignment
 
 from .boxgeom import N_BINS
@@ -122,13 +122,44 @@ def fuse(x_a: np.ndarray, p_a: np.ndarray, x_b: np.ndarray, p_b: np.ndarray
     return p @ (info_a @ x_a + info_b @ x_b), 0.5 * (p + p.T)
 
 
+class StaticKalmanFilter:
+    """A 3D position filter with F = H = I: the predict and update of filterpy's
+    ``KalmanFilter`` (same operations in the same order, so bit-identical estimates; the
+    Joseph-form covariance update), without importing filterpy, whose package loads
+    ``scipy.stats`` (0.6-0.9 s of CPU at each start) for likelihoods this tracker never reads."""
+
+    def __init__(self, x: np.ndarray, p: np.ndarray, q: np.ndarray) -> None:
+        self.x = x  # (3, 1) state
+        self.P = p  # (3, 3) covariance
+        self.Q = q  # (3, 3) process noise per predict
+        self.F = np.eye(3)
+        self.H = np.eye(3)
+        self._I = np.eye(3)
+
+    def predict(self) -> None:
+        """x = F x, P = F P F' + Q (times filterpy's fading-memory factor, 1)."""
+        self.x = np.dot(self.F, self.x)
+        self.P = 1.0 * np.dot(np.dot(self.F, self.P), self.F.T) + self.Q
+
+    def update(self, z: np.ndarray, R: np.ndarray) -> None:
+        """Fuse a (3, 1) measurement ``z`` with covariance ``R``."""
+        H = self.H
+        y = z - np.dot(H, self.x)
+        pht = np.dot(self.P, H.T)
+        s = np.dot(H, pht) + R
+        k = np.dot(pht, np.linalg.inv(s))
+        self.x = self.x + np.dot(k, y)
+        i_kh = self._I - np.dot(k, H)
+        self.P = np.dot(np.dot(i_kh, self.P), i_kh.T) + np.dot(np.dot(k, R), k.T)
+
+
 @dataclass
 class Track:
     """One object candidate: fused position, state, orientation belief, verification history."""
 
     id: str
     class_name: str
-    kf: KalmanFilter
+    kf: StaticKalmanFilter
     state: str = CANDIDATE
     detections: int = 0
     first_stamp_s: float = 0.0
@@ -186,12 +217,8 @@ class Tracker:
     def _new_track(self, det: Detection, stamp_s: float) -> Track:
         k = self._next_index.get(det.class_name, 0) + 1
         self._next_index[det.class_name] = k
-        kf = KalmanFilter(dim_x=3, dim_z=3)
-        kf.x = np.asarray(det.position_m, dtype=float).reshape(3, 1)
-        kf.F = np.eye(3)
-        kf.H = np.eye(3)
-        kf.P = self.detection_cov(det)
-        kf.Q = np.eye(3) * self.cfg.process_noise_m2
+        kf = StaticKalmanFilter(np.asarray(det.position_m, dtype=float).reshape(3, 1),
+                                self.detection_cov(det), np.eye(3) * self.cfg.process_noise_m2)
         tr = Track(f"{det.class_name}-{k}", det.class_name, kf, detections=1,
                    first_stamp_s=stamp_s, last_stamp_s=stamp_s,
                    p_target=self.cfg.p_real_prior, sigma_floor_m=self.cfg.sigma_floor_m)

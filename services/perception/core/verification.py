@@ -114,7 +114,9 @@ def _plausible_quad(quad: np.ndarray, min_area: float, max_area: float) -> bool:
 
 
 class Verifier:
-    """Per-class reference descriptors (built once) and the matching of a query against them."""
+    """Per-class reference descriptors (built once, when the class is first matched: SIFT of
+    six faces is a fifth of a second per class, which a mission that never verifies that
+    class need not pay at start) and the matching of a query against them."""
 
     def __init__(self, references: Mapping[str, Sequence[np.ndarray]],
                  cfg: VerificationConfig | None = None) -> None:
@@ -122,16 +124,23 @@ class Verifier:
         self.cfg = cfg or VerificationConfig()
         self._sift = _sift()
         self._matcher = cv2.BFMatcher(cv2.NORM_L2)
-        self._refs: dict[str, list[_Ref]] = {}
         for name, faces in references.items():
             if len(faces) != N_FACES:
                 raise ValueError(f"class {name}: need {N_FACES} reference faces, got {len(faces)}")
-            self._refs[name] = [self._make_ref(f) for f in faces]
+        self._faces = {name: list(faces) for name, faces in references.items()}
+        self._refs: dict[str, list[_Ref]] = {}
 
     @property
     def classes(self) -> list[str]:
         """Classes with references."""
-        return list(self._refs)
+        return list(self._faces)
+
+    def _class_refs(self, class_name: str) -> list[_Ref]:
+        """The reference descriptors of one class (computed on first use)."""
+        refs = self._refs.get(class_name)
+        if refs is None:
+            refs = self._refs[class_name] = [self._make_ref(f) for f in self._faces[class_name]]
+        return refs
 
     def _make_ref(self, face_rgb: np.ndarray) -> _Ref:
         gray = cv2.cvtColor(np.ascontiguousarray(face_rgb), cv2.COLOR_RGB2GRAY)
@@ -205,7 +214,7 @@ class Verifier:
         quads: list[np.ndarray | None] = [None] * N_FACES
         max_area = 2.0 * image_area_px * scale * scale
         min_area = self.cfg.min_quad_area_px * scale * scale
-        for s, ref in enumerate(self._refs[class_name]):
+        for s, ref in enumerate(self._class_refs(class_name)):
             if len(q_desc) < 2 or len(ref.desc) < 2:
                 continue
             knn = self._matcher.knnMatch(q_desc, ref.desc, k=2)
