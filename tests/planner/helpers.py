@@ -11,6 +11,7 @@ from services.planner.core import (
     OrderProblem,
     PlannerParams,
     PlannerState,
+    euclidean_travel_time_fn,
     make_eq1_problem,
 )
 from services.planner.core.travel import room_travel_time_fn
@@ -18,6 +19,14 @@ from services.planner.core.travel import room_travel_time_fn
 CLASSES = {"A": ClassPrior(100.0, 1.0, 1.3), "B": ClassPrior(50.0, 2.0, 1.3),
            "C": ClassPrior(10.0, 1.0, 1.3)}
 ROOM = [[0.0, 0.0], [7.0, 0.0], [7.0, 5.5], [0.0, 5.5]]
+
+# a small analytic world (straight-line travel, 1.2 m recognition range) for planner tests
+SMALL_V_M_S = 0.4
+SMALL_CLASSES = {"A": ClassPrior(100.0, 1.0, 1.2), "B": ClassPrior(50.0, 2.0, 1.2)}
+SMALL_MODEL = AnalyticRecognitionModel(max_range_m=1.2).p_by_bin
+SMALL_TT = euclidean_travel_time_fn(SMALL_V_M_S)
+SMALL_PARAMS = PlannerParams(v_robot_m_s=SMALL_V_M_S, t_verify_s=2.0, t_map_s=2.0,
+                             leg_turn_s=1.0)
 
 
 def dist_s(a: np.ndarray, b: np.ndarray, v: float = 0.25) -> np.ndarray:

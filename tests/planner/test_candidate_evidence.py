@@ -12,12 +12,9 @@ import pytest
 
 from services.bus import codec, schema, stamps
 from services.planner.core import (
-    AnalyticRecognitionModel,
     Candidate,
     ClassPrior,
-    PlannerParams,
     PlannerState,
-    euclidean_travel_time_fn,
     loss_l1,
     loss_l3,
     plan_observations,
@@ -25,6 +22,10 @@ from services.planner.core import (
 from services.planner.core.planner import prepare
 from services.planner.node import build_handler
 from services.planner.world_model import evidence_factor
+from tests.planner.helpers import SMALL_CLASSES as CLASSES  # noqa: E402
+from tests.planner.helpers import SMALL_MODEL as MODEL  # noqa: E402
+from tests.planner.helpers import SMALL_PARAMS as PARAMS  # noqa: E402
+from tests.planner.helpers import SMALL_TT as TT  # noqa: E402
 from tests.planner.test_executive import (
     START,
     S,
@@ -36,12 +37,6 @@ from tests.planner.test_executive import (
     status,
 )
 from tests.planner.test_executive import grid_msg as grid_msg  # noqa: F401 (fixture)
-
-V_M_S = 0.4
-CLASSES = {"A": ClassPrior(100.0, 1.0, 1.2), "B": ClassPrior(50.0, 2.0, 1.2)}
-MODEL = AnalyticRecognitionModel(max_range_m=1.2).p_by_bin
-TT = euclidean_travel_time_fn(V_M_S)
-PARAMS = PlannerParams(v_robot_m_s=V_M_S, t_verify_s=2.0, t_map_s=2.0, leg_turn_s=1.0)
 
 
 def _state(*cands: Candidate) -> PlannerState:

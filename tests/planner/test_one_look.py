@@ -9,24 +9,19 @@ from dataclasses import replace
 import pytest
 
 from services.planner.core import (
-    AnalyticRecognitionModel,
     Candidate,
-    ClassPrior,
-    PlannerParams,
     PlannerState,
-    euclidean_travel_time_fn,
     loss_l1,
     loss_l2,
     loss_l3,
     plan_observations,
 )
 from services.planner.core.planner import GOAL, ROBOT, prepare
+from tests.planner.helpers import SMALL_CLASSES as CLASSES  # noqa: E402
+from tests.planner.helpers import SMALL_MODEL as MODEL  # noqa: E402
+from tests.planner.helpers import SMALL_PARAMS as PARAMS  # noqa: E402
+from tests.planner.helpers import SMALL_TT as TT  # noqa: E402
 
-V_M_S = 0.4
-CLASSES = {"A": ClassPrior(100.0, 1.0, 1.2), "B": ClassPrior(50.0, 2.0, 1.2)}
-MODEL = AnalyticRecognitionModel(max_range_m=1.2).p_by_bin
-TT = euclidean_travel_time_fn(V_M_S)
-PARAMS = PlannerParams(v_robot_m_s=V_M_S, t_verify_s=2.0, t_map_s=2.0, leg_turn_s=1.0)
 STATE = PlannerState((0.5, 2.5), (0.5, 2.5), 0.0, (Candidate("A-1", "A", (3.5, 2.5)),), (),
                      None, CLASSES)
 

@@ -10,8 +10,9 @@ pipeline (log-odds grid, ray tracing, regions and OpenCV) with them.
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from services.lazy import lazy_exports
 
 if TYPE_CHECKING:
     from .grid_map import (
@@ -50,19 +51,7 @@ _EXPORTS: dict[str, str] = {name: module for module, names in _MODULES.items()
                             for name in names}
 
 
-def __getattr__(name: str) -> Any:
-    """Import an exported name's submodule when the name is first used."""
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f".{module}", __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_EXPORTS))
-
+__getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)
 
 __all__ = [
     "OCCUPIED_MIN", "GridGeometry", "LogOddsGrid", "LogOddsParams", "MapFormatError",
