@@ -22,10 +22,10 @@ from services.planner.core import (
 from services.planner.core.planner import prepare
 from services.planner.node import build_handler
 from services.planner.world_model import evidence_factor
-from tests.planner.helpers import SMALL_CLASSES as CLASSES  # noqa: E402
-from tests.planner.helpers import SMALL_MODEL as MODEL  # noqa: E402
-from tests.planner.helpers import SMALL_PARAMS as PARAMS  # noqa: E402
-from tests.planner.helpers import SMALL_TT as TT  # noqa: E402
+from tests.planner.helpers import SMALL_CLASSES as CLASSES
+from tests.planner.helpers import SMALL_MODEL as MODEL
+from tests.planner.helpers import SMALL_PARAMS as PARAMS
+from tests.planner.helpers import SMALL_TT as TT
 from tests.planner.test_executive import (
     START,
     S,

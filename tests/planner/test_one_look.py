@@ -17,10 +17,10 @@ from services.planner.core import (
     plan_observations,
 )
 from services.planner.core.planner import GOAL, ROBOT, prepare
-from tests.planner.helpers import SMALL_CLASSES as CLASSES  # noqa: E402
-from tests.planner.helpers import SMALL_MODEL as MODEL  # noqa: E402
-from tests.planner.helpers import SMALL_PARAMS as PARAMS  # noqa: E402
-from tests.planner.helpers import SMALL_TT as TT  # noqa: E402
+from tests.planner.helpers import SMALL_CLASSES as CLASSES
+from tests.planner.helpers import SMALL_MODEL as MODEL
+from tests.planner.helpers import SMALL_PARAMS as PARAMS
+from tests.planner.helpers import SMALL_TT as TT
 
 STATE = PlannerState((0.5, 2.5), (0.5, 2.5), 0.0, (Candidate("A-1", "A", (3.5, 2.5)),), (),
                      None, CLASSES)
