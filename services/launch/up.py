@@ -59,10 +59,11 @@ MAX_RESTARTS = 3  # per service and mission
 RESTART_BACKOFF_S = 0.5  # doubled after each restart
 ESTOP_MATCH_S = 1.0  # how long a failing launcher waits for robot_io's e-stop subscriber
 ESTOP_HALT_S = 0.5  # what robot_io gets to halt on the e-stop before it is stopped
-# stopped after the rest, in this order: the recorder once every publisher has exited (it has
-# then received what they sent, and drains it to the file), the hub last (every session
-# closes while it still routes); the others are stopped together
-STOP_LAST = (schema.RECORDER, "hub")
+# stopped after the rest, in this order: the viewer and the recorder once every publisher has
+# exited (they have then received what it sent; the viewer forwards it to its clients, the
+# recorder drains it to the file), the hub last (every session closes while it still
+# routes); the others are stopped together
+STOP_LAST = (schema.VIEWER, schema.RECORDER, "hub")
 
 
 class _OneLineParser(argparse.ArgumentParser):

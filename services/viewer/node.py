@@ -51,6 +51,7 @@ DEADLINE_EVERY_NS = 200_000_000  # the gauge is refreshed at most this often (si
 # payload bytes waiting to be forwarded; beyond, the newest are dropped and counted (the
 # server itself drops the oldest message of a client that falls 1024 messages behind)
 MAX_QUEUED_BYTES = 64 * 1024 * 1024
+DRAIN_S = 1.0  # at a stop, time allowed to forward what was queued before it
 
 
 def ros2_channel(topic: str, type_name: str, context: foxglove.Context) -> Channel:
@@ -171,6 +172,18 @@ def _safely(viewer: Viewer, event: Received | _Resend, server: Any) -> None:
             log.error("cannot derive the view from a %s message: %s", name, exc)
 
 
+def _drain(viewer: Viewer, server: Any, budget_s: float = DRAIN_S) -> None:
+    """At a stop: forward what was queued before it (for at most ``budget_s``), so the
+    clients see the stack's last messages (the /summary) too."""
+    deadline = time.monotonic() + budget_s
+    while time.monotonic() < deadline:
+        try:
+            event = viewer.events.get_nowait()
+        except queue.Empty:
+            return
+        _safely(viewer, event, server)
+
+
 def t_limit_of(args: argparse.Namespace) -> float:
     """The deadline the planner plans against: ``--t-limit`` or the mission's (as the
     planner resolves it, ``services/planner/node.py``)."""
@@ -211,6 +224,7 @@ def serve(viewer: Viewer, args: argparse.Namespace, stop: threading.Event) -> in
                 except queue.Empty:
                     continue
                 _safely(viewer, event, server)
+            _drain(viewer, server)
     finally:
         server.stop()
     log.info("forwarded %d messages (%d dropped: the clients were slower)", viewer.forwarded,
