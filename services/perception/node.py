@@ -43,6 +43,7 @@ from services.mission.load import (
 from services.perception.core.camera import CameraPose, Intrinsics
 from services.perception.core.pipeline import PerceptionCore
 from services.perception.core.tracker import REJECTED, VERIFIED
+from services.perception.ref_store import default_store
 
 log = logging.getLogger("perception")
 
@@ -309,8 +310,11 @@ def build_handler(argv: list[str]) -> PerceptionHandler:
     args = parse_args(argv)
     mission = check_mission(mission_from_args(args))
     sizes = {name: c.size_m for name, c in mission.catalog.items()}
+    # SIFT of the reference faces is kept on disk between processes (same result, computed
+    # once per machine): services.perception.ref_store
     return PerceptionHandler(PerceptionCore(reference_images(mission), sizes,
-                                            model=appearance_model(mission)))
+                                            model=appearance_model(mission),
+                                            ref_store=default_store()))
 
 
 def main(argv: list[str]) -> int:

@@ -37,7 +37,7 @@ from .orientation import (
     update_p_target,
 )
 from .tracker import CANDIDATE, REJECTED, VERIFIED, Track, Tracker, TrackerConfig
-from .verification import SurfaceScores, VerificationConfig, Verifier
+from .verification import RefStore, SurfaceScores, VerificationConfig, Verifier
 
 log = logging.getLogger(__name__)
 
@@ -88,15 +88,17 @@ class PerceptionCore:
         sizes_m: Mapping[str, Sequence[float]],
         model: AppearanceModel | None = None,
         cfg: PerceptionConfig | None = None,
+        ref_store: RefStore | None = None,
     ) -> None:
         """``references[class]``: six RGB face textures (the prior object models);
         ``sizes_m[class]``: box size (x, y, z); ``model``: appearance model (default: the
-        shipped file). Classes without a size are ignored."""
+        shipped file); ``ref_store``: where SIFT reference descriptors are kept between
+        processes (none: computed here). Classes without a size are ignored."""
         self.cfg = cfg or PerceptionConfig()
         refs = {k: v for k, v in references.items() if k in sizes_m}
         self.sizes_m = {k: np.asarray(sizes_m[k], dtype=float) for k in refs}
         self.colours = ColourModels.from_textures(refs, self.cfg.detection.colour)
-        self.verifier = Verifier(refs, self.cfg.verification)
+        self.verifier = Verifier(refs, self.cfg.verification, ref_store)
         self.model = model if model is not None else AppearanceModel.load()
         self.tracker = Tracker(self.cfg.tracker, self.sizes_m)
         self.counts: Counter = Counter()

@@ -7,13 +7,17 @@ reference onto a plausible, non-mirrored convex quadrilateral that is the candid
 face (``Candidate``): centred on the candidate's blob, at the candidate's depth (another
 object of the class seen behind or beside a same-coloured distractor must not verify it),
 and of the size a face of the class has at that depth. The candidate is verified when the
-best surface reaches ``threshold`` inliers. Reference descriptors are computed once.
+best surface reaches ``threshold`` inliers. Reference descriptors are computed once per
+process, or loaded from a ``RefStore`` the caller passes (the node's on-disk cache, keyed by
+the face's pixels and OpenCV's version, so a stored result is the one SIFT would compute).
 """
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import cv2
 import numpy as np
@@ -96,6 +100,24 @@ def _quad_depth(quad_img: np.ndarray, depth_m: np.ndarray | None, n: int = 5) ->
     return float(np.median(z)) if z.size else None
 
 
+class RefStore(Protocol):
+    """Where reference descriptors computed once are kept (see ``services.perception.
+    ref_store``): ``get`` returns the stored (points, descriptors) or None; neither raises."""
+
+    def get(self, key: str) -> tuple[np.ndarray, np.ndarray] | None: ...
+
+    def put(self, key: str, pts: np.ndarray, desc: np.ndarray) -> None: ...
+
+
+def ref_key(gray: np.ndarray) -> str:
+    """What a face's SIFT result depends on: its grey pixels, their shape, OpenCV's version
+    and the detector's (default) parameters."""
+    h = hashlib.sha256()
+    h.update(f"sift-default|cv2 {cv2.__version__}|{gray.shape}|{gray.dtype}|".encode())
+    h.update(np.ascontiguousarray(gray).tobytes())
+    return h.hexdigest()
+
+
 def _sift() -> cv2.SIFT:
     return cv2.SIFT_create()
 
@@ -119,9 +141,11 @@ class Verifier:
     class need not pay at start) and the matching of a query against them."""
 
     def __init__(self, references: Mapping[str, Sequence[np.ndarray]],
-                 cfg: VerificationConfig | None = None) -> None:
-        """``references[class]``: the six HxWx3 uint8 RGB face images, face order of boxgeom."""
+                 cfg: VerificationConfig | None = None, store: RefStore | None = None) -> None:
+        """``references[class]``: the six HxWx3 uint8 RGB face images, face order of boxgeom;
+        ``store``: where reference descriptors are looked up before being computed."""
         self.cfg = cfg or VerificationConfig()
+        self._store = store
         self._sift = _sift()
         self._matcher = cv2.BFMatcher(cv2.NORM_L2)
         for name, faces in references.items():
@@ -144,11 +168,17 @@ class Verifier:
 
     def _make_ref(self, face_rgb: np.ndarray) -> _Ref:
         gray = cv2.cvtColor(np.ascontiguousarray(face_rgb), cv2.COLOR_RGB2GRAY)
-        kps, desc = self._sift.detectAndCompute(gray, None)
         h, w = gray.shape
         corners = np.float32([[0, 0], [w - 1, 0], [w - 1, h - 1], [0, h - 1]]).reshape(-1, 1, 2)
+        key = ref_key(gray) if self._store is not None else ""
+        stored = self._store.get(key) if self._store is not None else None
+        if stored is not None:
+            return _Ref(stored[0], stored[1], corners)
+        kps, desc = self._sift.detectAndCompute(gray, None)
         pts = np.float32([k.pt for k in kps]).reshape(-1, 2)
         d = desc if desc is not None else np.zeros((0, 128), np.float32)
+        if self._store is not None:
+            self._store.put(key, pts, d)
         return _Ref(pts, d, corners)
 
     def roi_of_bbox(self, bbox_px: tuple[int, int, int, int], shape_hw: tuple[int, int]
