@@ -10,6 +10,7 @@ from services.mission.load import add_mission_args
 
 LOCKSTEP_PLANNING_CHARGE_S = 0.5
 PLANNERS = ("eis", "greedy")
+DEFAULT_SEARCH_WALL_S = 1.0  # the anytime search's work budget takes ~0.3 s at 60 groups
 
 
 def parse_args(argv: list[str]) -> argparse.Namespace:
@@ -28,5 +29,10 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--planning-charge-s", type=float, default=None,
                    help=f"sim s charged per planning cycle (lockstep default "
                         f"{LOCKSTEP_PLANNING_CHARGE_S}; realtime: 0, planning takes real time)")
+    p.add_argument("--search-wall-s", type=float, default=DEFAULT_SEARCH_WALL_S,
+                   help="wall-clock cap in s on the anytime order search, on top of its "
+                        "deterministic work budget (0: none; eis replay --check uses none, "
+                        f"so replays do not depend on the machine's speed; default "
+                        f"{DEFAULT_SEARCH_WALL_S})")
     add_bus_args(p)
     return p.parse_args(argv)

@@ -36,8 +36,11 @@ Time estimates: every command's duration is estimated by the robot's declared mo
 (``Mission.motion``, services.planner.core.motion: turn in place towards each waypoint at
 the yaw rate, walk at v_robot, turn to the final heading, dwell per image) from the robot's
 actual pose, so for the simulator they are exact. Planning, which does not know the
-headings of future legs, adds a quarter turn per leg, per verification and per observation
-(``_planning_params``). Actual durations are compared with these estimates (minus the
+headings of future legs, adds a quarter turn per verification and per observation, and
+per leg what legs have cost beyond the field's distance / v so far: the mean, over the moves
+sent, of the motion model on the path walked minus the field's time (first turn, turns at
+corners and doorways, detours around unknown space), from a one-leg prior of a quarter turn
+(``_leg_turn_s``). Actual durations are compared with these estimates (minus the
 planning charge they include); under the hard deadline (L3) every estimate is scaled by the
 worst ratio seen (clamped to 1 .. ``MAX_TIME_RATIO``): what the model cannot know (a real
 robot's acceleration, slip) is learned, and starts at 1 because the model is the robot's
@@ -47,12 +50,15 @@ The hard-deadline invariant (``_issue``): under L3 no command is sent unless the
 end of it and of the commands queued after it, plus the estimated way home from where they
 end (the path the robot would walk, turns included), all scaled by the margin, comes before
 t_limit. Otherwise the group is dropped and the planner plans again without it (going home
-if nothing else fits). A candidate first seen on the way home is planned (at most
+if nothing else fits). Under L2 the same estimates feed the loss: a group is dropped the
+same way when the loss its steps add (home after them rather than now) exceeds its value.
+A candidate first seen on the way home is planned (at most
 ``MAX_HOME_REPLANS`` times) before the mission ends.
 
-Paths are the map's shortest paths pulled straight wherever the straight segment stays on
-cells the robot may stand on (``WorldModel.pull_straight``): the humanoid turns in place at
-every waypoint, so fewer waypoints are faster.
+Paths are the map's shortest paths pulled taut wherever the straight segment stays on cells
+the robot may stand on (``WorldModel.pull_straight``, taken every cell along the path, not
+only at its corners): the humanoid turns in place at every waypoint, so fewer and smaller
+turns are faster.
 """
 
 from __future__ import annotations
@@ -62,7 +68,7 @@ import logging
 import math
 import re
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -71,7 +77,14 @@ import numpy as np
 from services.bus import codec, schema, stamps
 from services.bus.node_runner import Output
 from services.bus.zenoh_bus import Received
-from services.planner.core import Loss, Plan, PlannerParams, VerificationTables, plan_observations
+from services.planner.core import (
+    Loss,
+    Plan,
+    PlannerParams,
+    SearchBudget,
+    VerificationTables,
+    plan_observations,
+)
 from services.planner.core.motion import MotionModel
 from services.planner.summary import mission_summary
 from services.planner.world_model import WorldModel, bearing
@@ -109,6 +122,7 @@ class Mission:
     hard_deadline: bool
     motion: MotionModel | None = None  # the robot's declared motion limits (None: v only)
     look_around_pan_rad: tuple[float, ...] = LOOK_AROUND_PAN_RAD  # start headings (rel.)
+    search_wall_s: float | None = None  # wall-clock cap on the order search (None: work only)
 
 
 @dataclass
@@ -121,6 +135,7 @@ class Step:
     group_id: str = ""
     target_xy: tuple[float, float] | None = None
     charge_s: float = 0.0  # planning time charged before it (in its reported duration)
+    plan_s: float = math.nan  # a move: the planner's price of it, turns aside (field / v)
 
 
 @dataclass
@@ -168,6 +183,8 @@ class Executive:
     region_obs: RegionObservation | None = None
     refused_entries: list[tuple[float, float]] = field(default_factory=list)
     deadline_dropped: set[str] = field(default_factory=set)  # groups the guard refused
+    group_values: dict[str, float] = field(default_factory=dict)  # of the newest plan
+    leg_excess_s: list[float] = field(default_factory=list)  # per move sent: model - field
     finishing: str = ""
     finished: bool = False
     home_known: set[str] | None = None  # open candidates when the robot was sent home
@@ -178,6 +195,7 @@ class Executive:
     _wait_since_s: float | None = None
     _wait_start_s: float = 0.0
     _rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
+    search_clock: Callable[[], float] | None = None  # the node's wall clock (s), injected
 
     # -- Handler -----------------------------------------------------------------------
     def start(self) -> Sequence[Output]:
@@ -385,16 +403,55 @@ class Executive:
         return self._send(Step("observe", {"pan_rad": [0.0]}, group_id="replan"))
 
     def _deadline_problem(self, steps: Sequence[Step], charge: bool) -> str:
-        """Why ``steps`` from now, then home, would end at or after t_limit ('' if not)."""
-        if not self.mission.hard_deadline or not steps or steps[0].group_id in GUARD_FREE:
+        """Why ``steps`` from now, then home, should not start ('' if they may): under the
+        hard deadline, the robot would not be home before t_limit less the home reserve,
+        after all of them or after any first part of them (a later step may still be refused,
+        and the robot goes home from there); under the soft one, the loss they add (the
+        robot home after them rather than now) exceeds their group's value."""
+        hard, soft = self.mission.hard_deadline, self.mission.loss.kind == "soft"
+        if not (hard or soft) or not steps or steps[0].group_id in GUARD_FREE:
+            return ""
+        start_s = self._elapsed_s() + (self.mission.planning_charge_s if charge else 0.0)
+        t_limit = self.mission.loss.t_limit_s
+        if hard:
+            limit_s = t_limit - self._home_reserve_s()
+            for k in range(len(steps), 0, -1):
+                steps_s, home_s = self._projected_s(steps[:k])
+                if not start_s + steps_s + home_s < limit_s:
+                    part = "" if k == len(steps) else f" (after its first {k} step(s))"
+                    return (f"it would end at {start_s + steps_s:.1f} s{part} and the robot "
+                            f"be home at {start_s + steps_s + home_s:.1f} s, not before "
+                            f"t_limit {t_limit:.1f} s less the {t_limit - limit_s:.1f} s "
+                            f"home reserve")
             return ""
         steps_s, home_s = self._projected_s(steps)
-        end_s = self._elapsed_s() + (self.mission.planning_charge_s if charge else 0.0) + steps_s
-        t_limit = self.mission.loss.t_limit_s
+        end_s = start_s + steps_s
         if end_s + home_s < t_limit:
             return ""
-        return (f"it would end at {end_s:.1f} s and the robot be home at "
-                f"{end_s + home_s:.1f} s, not before t_limit {t_limit:.1f} s")
+        now_s = self._elapsed_s() + self._home_s(self.robot_xy, self.robot_yaw) * self._scale()
+        added = self.mission.loss(end_s + home_s) - self.mission.loss(now_s)
+        value = self.group_values.get(steps[0].group_id, math.inf)
+        if not added > value:
+            return ""
+        return (f"home at {end_s + home_s:.1f} s after it (t_limit {t_limit:.1f} s) adds "
+                f"{added:.1f} of loss, more than its value {value:.1f}")
+
+    def _home_reserve_s(self) -> float:
+        """Kept free before a hard t_limit: the way home is estimated on the map of now, and
+        what the robot sees on the way can add a corner to it; one corner costs about the
+        turn a leg of unknown heading needs (a quarter turn at the declared yaw rate), times
+        the learned margin. 0 without a motion model or a hard deadline."""
+        if not self.mission.hard_deadline or self.mission.motion is None:
+            return 0.0
+        return self.mission.motion.leg_turn_allowance_s() * self._scale()
+
+    def _planning_loss(self) -> Loss:
+        """The loss the planner plans against: a hard t_limit less the home reserve, so it
+        plans only what the guard will send."""
+        loss = self.mission.loss
+        if not self.mission.hard_deadline or loss.kind != "hard":
+            return loss
+        return replace(loss, t_limit_s=loss.t_limit_s - self._home_reserve_s())
 
     def _projected_s(self, steps: Sequence[Step], with_home: bool = True
                      ) -> tuple[float, float]:
@@ -528,20 +585,29 @@ class Executive:
         # a robot inside the inflated map (it filled in around it) plans from its first step
         start = self.world.escape_xy(self.robot_xy) or self.robot_xy
         state = self.world.state(start, m.goal_xy, elapsed, self.excluded)
-        plan = plan_observations(state, params, m.loss,
+        plan = plan_observations(state, params, self._planning_loss(),
                                  self.world.travel_time_fn(m.params.v_robot_m_s, self._scale()),
                                  self.world.p_recog_fn(self.failed_views), self.tables,
                                  rng=self._rng,
-                                 line_of_sight_fn=self.world.line_of_sight_fn())
+                                 line_of_sight_fn=self.world.line_of_sight_fn(),
+                                 budget=self._search_budget())
         for dropped in plan.dropped:
             log.info("group dropped by the planner: %s", dropped)
         self.plans.append(self._plan_record(plan))
+        self.group_values = {g.id: float(g.value) for g in plan.groups}
         outputs = [Output(schema.PLAN, self._plan_msg(plan))]
         steps = self._steps_for(plan)
         if not steps:
             return outputs + self._go_home(self._why_home(plan))
         self.queue = steps[1:]
         return outputs + self._issue(steps[0], charge=True)
+
+    def _search_budget(self) -> SearchBudget | None:
+        """The order search's deterministic work budget, capped by the mission's wall-clock
+        limit if it has one (then a plan may depend on the machine's speed)."""
+        if self.mission.search_wall_s is None or self.search_clock is None:
+            return None
+        return SearchBudget(time_s=self.mission.search_wall_s, clock=self.search_clock)
 
     def _why_home(self, plan: Plan) -> str:
         """Why a plan with no group sends the robot home: nothing worth observing is left,
@@ -576,7 +642,16 @@ class Executive:
         turn_s = m.motion.leg_turn_allowance_s()
         observe_s = turn_s + m.motion.dwell_s("observe", len(OBSERVE_PAN_RAD))
         return replace(p, t_verify_s=(p.t_verify_s + turn_s) * scale,
-                       t_map_s=max(p.t_map_s, observe_s) * scale, leg_turn_s=turn_s * scale)
+                       t_map_s=max(p.t_map_s, observe_s) * scale,
+                       leg_turn_s=self._leg_turn_s(turn_s) * scale)
+
+    def _leg_turn_s(self, allowance_s: float) -> float:
+        """What a leg costs beyond field distance / v: the mean, over the moves sent so far,
+        of the motion model on the path walked (its first turn from the robot's heading,
+        its turns at corners, its detours around unknown space) minus the field's time;
+        the prior, one pseudo-leg, is the quarter turn a leg of unknown heading needs."""
+        n = len(self.leg_excess_s)
+        return max((allowance_s + sum(self.leg_excess_s)) / (1 + n), 0.0)
 
     def _steps_for(self, plan: Plan) -> list[Step]:
         action = plan.next_action
@@ -635,8 +710,9 @@ class Executive:
         path = self._path(self.robot_xy, target)
         if path is None:
             return None
+        plan_s = estimate_s if math.isfinite(estimate_s) else self._travel_s(target)
         return Step("move", {"path_x_m": path[:, 0].tolist(), "path_y_m": path[:, 1].tolist()},
-                    estimate_s, group_id, target)
+                    estimate_s, group_id, target, plan_s=plan_s)
 
     def _path(self, a: tuple[float, float], b: tuple[float, float]) -> np.ndarray | None:
         """Waypoints the robot walks from a to b (None if unreachable): the map's shortest
@@ -676,6 +752,9 @@ class Executive:
             # estimate to learn the margin from
             step.estimate_s = (self._estimate_from(step, self.robot_xy, self.robot_yaw)[0]
                                if math.isfinite(self.robot_yaw) else math.nan)
+            if step.action == "move" and math.isfinite(step.estimate_s) \
+                    and math.isfinite(step.plan_s):
+                self.leg_excess_s.append(step.estimate_s - step.plan_s)
         cid = self.next_id
         self.next_id += 1
         step.charge_s = self.mission.planning_charge_s if charge else 0.0

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -121,7 +122,8 @@ def build_handler(argv: list[str]) -> Executive:
                          pp.t_verify_s)
     mission = Mission(params, loss, loss_name, tuple(sc.robot.goal_m), sc.name, charge,
                       hard_deadline=loss_name.lower() in ("hard", "l3"), motion=motion,
-                      look_around_pan_rad=start_headings(sc))
+                      look_around_pan_rad=start_headings(sc),
+                      search_wall_s=args.search_wall_s if args.search_wall_s > 0 else None)
     # walked paths keep the robot's refuse radius (plus a cell, the map's resolution error)
     # from unknown space, where a wall the LRF has not seen may stand
     world = WorldModel(sc.robot.radius_m, sc.sensors.camera.height_m, classes,
@@ -137,7 +139,8 @@ def build_handler(argv: list[str]) -> Executive:
         fp = FrontierParams(min_size_m=diameter_m, blacklist_radius_m=diameter_m)
         outline = sc.mapping_outline_m()  # an unknown room: the square the mapper maps
         return GreedyPlannerNode(mission, world, room_outline_m=outline, frontier_params=fp)
-    return PlannerNode(mission, world)
+    # the order search's wall-clock cap reads this process's clock (the core reads none)
+    return PlannerNode(mission, world, search_clock=time.perf_counter)
 
 
 def main(argv: list[str]) -> int:

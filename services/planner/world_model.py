@@ -240,33 +240,11 @@ class WorldModel:
 
     def pull_straight(self, start_xy: tuple[float, float], path: np.ndarray,
                       fld: TravelTimeField | None = None) -> np.ndarray:
-        """``path`` with waypoints skipped wherever the straight segment from the last kept
-        point stays on traversable cells of ``fld`` (default :meth:`field`; sampled every
-        quarter cell). The first samples near the start may be off them: the robot may
-        stand where the grid snapped it from."""
+        """``path`` pulled taut on the traversable cells of ``fld`` (default :meth:`field`):
+        see :func:`pull_taut`. Every turn is a turn in place for the humanoid, so the fewer
+        and the smaller, the sooner it arrives."""
         fld = fld or self.field()
-        geo, ok = fld.geometry, fld.traversable
-        step_m = 0.25 * geo.resolution_m
-        snap_m = 1.5 * geo.resolution_m
-
-        def clear(a: np.ndarray, b: np.ndarray, from_start: bool) -> bool:
-            n = max(int(np.ceil(np.linalg.norm(b - a) / step_m)), 1)
-            t = np.linspace(0.0, 1.0, n + 1)
-            pts = a[None, :] + (b - a)[None, :] * t[:, None]
-            if from_start:
-                pts = pts[np.linalg.norm(pts - a, axis=1) > snap_m]
-            ix, iy, inside = geo.world_to_cell(pts)
-            return bool(np.all(inside) and np.all(ok[iy, ix]))
-
-        pts = np.asarray(path, dtype=float).reshape(-1, 2)
-        out, anchor, i = [], np.asarray(start_xy, dtype=float), 0
-        while i < len(pts):
-            j = len(pts) - 1
-            while j > i and not clear(anchor, pts[j], not out):
-                j -= 1
-            out.append(pts[j])
-            anchor, i = pts[j], j + 1
-        return np.array(out)
+        return pull_taut(start_xy, path, fld.traversable, fld.geometry)
 
     def open_candidates(self, excluded: set[str]) -> list[Any]:
         """Candidate messages still to verify (not verified, rejected or given up)."""
@@ -402,6 +380,66 @@ def simplify_path(path: np.ndarray, tol_m: float = 0.02) -> np.ndarray:
             keep.append(i)
     keep.append(len(path) - 1)
     return path[keep[1:]]
+
+
+def pull_taut(start_xy: Sequence[float], path: np.ndarray, traversable: np.ndarray,
+              geometry: Any) -> np.ndarray:
+    """Waypoints from ``start_xy`` along ``path`` (corner points, start excluded) with as few
+    turns as the cells allow: from each kept point, the next is the farthest point of the
+    path, taken every cell along its segments (not only at its corners), whose straight
+    segment stays on ``traversable`` cells (sampled every quarter cell). The first samples
+    near the start may be off them (the robot may stand where the grid snapped it from). A
+    last segment shorter than a cell's diagonal is dropped: the path's end is only known to
+    a cell, and reaching it would cost two turns in place for a few centimetres."""
+    res_m = float(geometry.resolution_m)
+    start = np.asarray(start_xy, dtype=float).reshape(2)
+    corners = np.asarray(path, dtype=float).reshape(-1, 2)
+    if not len(corners):
+        return corners
+    dense = _densify(np.vstack([start[None, :], corners]), res_m)[1:]
+    out, anchor, i = [], start, 0
+    while i < len(dense):
+        ok = _clear_from(anchor, dense[i:], traversable, geometry, 0.25 * res_m,
+                         1.5 * res_m if not out else 0.0)
+        j = i + (int(np.flatnonzero(ok)[-1]) if ok.any() else 0)
+        out.append(dense[j])
+        anchor, i = dense[j], j + 1
+    pts = np.asarray(out)
+    if len(pts) >= 2 and math.dist(pts[-1], pts[-2]) < math.sqrt(2.0) * res_m:
+        pts = pts[:-1]
+    return pts
+
+
+def _seg_counts(pts: np.ndarray, step_m: float) -> np.ndarray:
+    """Samples per segment of a polyline when it is taken every ``step_m``."""
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    return np.maximum(np.ceil(seg / step_m).astype(int), 1)
+
+
+def _densify(pts: np.ndarray, step_m: float) -> np.ndarray:
+    """The polyline ``pts`` taken at most ``step_m`` apart, its vertices included."""
+    counts = _seg_counts(pts, step_m)
+    out = [pts[:1]]
+    for a, b, n in zip(pts[:-1], pts[1:], counts, strict=True):
+        t = np.arange(1, n + 1)[:, None] / n
+        out.append(a[None, :] + (b - a)[None, :] * t)
+    return np.vstack(out)
+
+
+def _clear_from(a: np.ndarray, targets: np.ndarray, traversable: np.ndarray, geometry: Any,
+                step_m: float, skip_m: float) -> np.ndarray:
+    """Bool (K,): is the straight segment from ``a`` to each target on traversable cells
+    (samples within ``skip_m`` of ``a`` not tested)?"""
+    d = np.linalg.norm(targets - a[None, :], axis=1)
+    n = max(int(np.ceil(d.max() / step_m)), 1) if len(d) else 1
+    t = np.linspace(0.0, 1.0, n + 1)
+    pts = a[None, None, :] + (targets - a[None, :])[:, None, :] * t[None, :, None]
+    ix, iy, inside = geometry.world_to_cell(pts.reshape(-1, 2))
+    good = inside.copy()
+    good[inside] = traversable[iy[inside], ix[inside]]
+    good = good.reshape(len(targets), n + 1)
+    good |= (d[:, None] * t[None, :]) <= skip_m
+    return good.all(axis=1)
 
 
 def bearing(a: tuple[float, float], b: tuple[float, float]) -> float:

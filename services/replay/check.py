@@ -54,8 +54,12 @@ def run_handler_offline(
 ) -> list[Output]:
     """Feed recorded inputs to ``handler`` in order; every output it produces.
 
-    An input that does not decode is skipped and described in ``corrupt`` (if given).
+    An input that does not decode is skipped and described in ``corrupt`` (if given). A
+    handler's injected wall clock (``search_clock``: the planner's cap on its search) is
+    removed first, so the replay depends on the recording only, not on the machine's speed.
     """
+    if getattr(handler, "search_clock", None) is not None:
+        handler.search_clock = None
     inputs = set(handler.inputs)
     outputs: list[Output] = list(handler.start() or ())
     for index, (topic, payload, log_ns, pub_ns) in enumerate(records):

@@ -51,7 +51,8 @@ def test_hard_deadline_refuses_an_action_that_would_end_past_t_limit(grid_msg) -
     assert len(summary) == 1
     doc = json.loads(summary[0].json)
     assert doc["verified"] == [] and doc["total_time_s"] < 8.0
-    assert {"A-1", "B-1", "C-1"} <= set(doc["excluded"])
+    wanted = {m for p in plans for g in p.groups for m in g.id.split(":", 1)[1].split("+")}
+    assert wanted and wanted <= set(doc["excluded"])  # every group it wanted was refused
     assert doc["stop_reason"].startswith("deadline:")  # not "nothing left worth observing"
 
 
