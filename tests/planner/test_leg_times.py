@@ -8,6 +8,9 @@
   quarter turn, and it prices every leg of the next plan.
 - Under the soft deadline the executive does not start a group whose estimated end plus
   the way home (motion model, turns included) adds more loss than the group is worth.
+- Under the hard deadline the way home must fit after every first part of the queued steps,
+  with a home reserve of one quarter turn; the planner plans against the same t_limit.
+- The order search has the node's wall-clock cap live, and none in a replay.
 """
 
 from __future__ import annotations
