@@ -23,7 +23,9 @@ DONE, FAILED = 2, 3
 class Watch:
     """Everything a ros2-backend test observes and sends (see the module docstring)."""
 
-    def __init__(self, endpoint: str, heartbeat_hz: float = 10.0) -> None:
+    # 20 Hz against robot_io's 0.3 s watchdog in the rig: a test process busy decoding (the
+    # GIL) for 0.2 s must not look like a dead commander
+    def __init__(self, endpoint: str, heartbeat_hz: float = 20.0) -> None:
         self.bus = Bus(BusConfig(connect=(endpoint,)), "ros2-test")
         self.lock = threading.Lock()
         self.received: dict[str, list[Received]] = defaultdict(list)
