@@ -2,8 +2,14 @@
 
 A fresh handler of the service (built with the argv the recording says it ran with) is fed
 the recorded inputs in log-time order, in-process; its outputs are compared, per topic and in
-order, with the outputs the live service published (bit-exact CDR). Heartbeats are liveness
-traffic, not behaviour, and are left out of the comparison. A recorded input that does not
+order, with the outputs the live service published. Equal CDR bytes match; otherwise the two
+messages are decoded and match when every field is equal, floating-point numbers within a
+relative ``FLOAT_RTOL`` (also inside JSON text fields). Why not bytes only: numpy picks its
+SIMD kernels by CPU (AVX-512 or not), which changes the order of float sums, so a recording
+made on one machine replays with last-bit differences (1e-15 relative, measured) on another;
+every discrete decision and every number beyond rounding must still agree. ``exact=True``
+asks for bytes. Heartbeats are liveness traffic, not behaviour, and are left out of the
+comparison. A recorded input that does not
 decode is skipped, as the live bus dropped it, and reported (``corrupt``); a recorded output
 that does not decode is a difference.
 """
@@ -11,6 +17,8 @@ that does not decode is a difference.
 from __future__ import annotations
 
 import dataclasses
+import json
+import math
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -22,6 +30,9 @@ from services.bus.schema import Topic
 from services.bus.zenoh_bus import Meta, Received
 
 MAX_REPORTED = 20
+# relative tolerance of a float field: far above the 1e-15 of a CPU's SIMD rounding, far
+# below any change of behaviour (a plan's time printed to 1e-3 s is 1e-5 of 60 s)
+FLOAT_RTOL = 1e-9
 
 
 @dataclass
@@ -42,6 +53,7 @@ class CheckResult:
 
     compared: dict[str, int] = field(default_factory=dict)
     differences: list[Difference] = field(default_factory=list)
+    rounded: int = 0  # messages that differ in bytes but match within FLOAT_RTOL
 
     @property
     def ok(self) -> bool:
@@ -102,6 +114,42 @@ def field_differences(a: Any, b: Any, path: str = "") -> list[str]:
     return []
 
 
+def _json_or(value: Any) -> Any:
+    """A string field's parsed JSON (summaries travel as JSON text), else the value."""
+    if isinstance(value, str) and value[:1] in ("{", "["):
+        try:
+            return json.loads(value)
+        except ValueError:
+            return value
+    return value
+
+
+def close(a: Any, b: Any, rtol: float = FLOAT_RTOL) -> bool:
+    """Whether two decoded values are equal, floats within ``rtol`` (NaN equals NaN)."""
+    a, b = _json_or(a), _json_or(b)
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(close(a[k], b[k], rtol) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(close(x, y, rtol) for x, y in zip(a, b, strict=True))
+    if isinstance(a, float) or isinstance(b, float):
+        if isinstance(a, bool | str) or isinstance(b, bool | str):
+            return False
+        fa, fb = float(a), float(b)
+        if math.isnan(fa) or math.isnan(fb):
+            return math.isnan(fa) and math.isnan(fb)
+        return math.isclose(fa, fb, rel_tol=rtol, abs_tol=0.0) or fa == fb
+    return a == b
+
+
+def _matches(recorded: bytes, replayed: bytes, type_name: str) -> bool:
+    """Whether two payloads that differ in bytes carry the same message within rounding."""
+    try:
+        a, b = codec.decode(recorded, type_name), codec.decode(replayed, type_name)
+    except codec.CodecError:
+        return False
+    return close(codec.to_dict(a), codec.to_dict(b))
+
+
 def _short(v: Any) -> str:
     text = repr(v)
     return text if len(text) <= 80 else text[:77] + "..."
@@ -117,8 +165,11 @@ def _what_differs(recorded: bytes, replayed: bytes, type_name: str) -> str:
     return "; ".join(fields[:4]) or "payload bytes differ"
 
 
-def compare(recorded: Sequence[tuple[Topic, bytes]], replayed: Sequence[Output]) -> CheckResult:
-    """Per-topic, in-order comparison of recorded and replayed outputs."""
+def compare(
+    recorded: Sequence[tuple[Topic, bytes]], replayed: Sequence[Output], *, exact: bool = False
+) -> CheckResult:
+    """Per-topic, in-order comparison of recorded and replayed outputs (see the module
+    docstring; ``exact``: bytes only)."""
     rec: dict[str, list[bytes]] = defaultdict(list)
     rep: dict[str, list[bytes]] = defaultdict(list)
     types: dict[str, Topic] = {}
@@ -140,7 +191,11 @@ def compare(recorded: Sequence[tuple[Topic, bytes]], replayed: Sequence[Output])
                 result.differences.append(Difference(name, i, "extra output (not recorded)"))
             elif i >= len(b):
                 result.differences.append(Difference(name, i, "missing output (recorded only)"))
-            elif a[i] != b[i]:
+            elif a[i] == b[i]:
+                continue
+            elif not exact and _matches(a[i], b[i], types[name].type):
+                result.rounded += 1
+            else:
                 result.differences.append(Difference(name, i, _what_differs(a[i], b[i],
                                                                             types[name].type)))
     return result

@@ -26,7 +26,7 @@ from services.bus.cli_args import add_bus_args, bus_config
 from services.bus.lifecycle import setup_logging, stop_on_signals
 from services.bus.mcap_io import RecordingError, read_metadata, read_recording
 from services.bus.zenoh_bus import Bus
-from services.replay.check import MAX_REPORTED, compare, run_handler_offline
+from services.replay.check import FLOAT_RTOL, MAX_REPORTED, compare, run_handler_offline
 
 log = logging.getLogger("replay")
 
@@ -43,7 +43,7 @@ def service_argv(path: Path, service: str, override: str | None) -> list[str]:
     return json.loads(services[service])
 
 
-def check(path: Path, service: str, args_override: str | None) -> int:
+def check(path: Path, service: str, args_override: str | None, exact: bool = False) -> int:
     """Run the check; prints a report and returns the exit code."""
     module = importlib.import_module(f"services.{service}.node")
     handler = module.build_handler(service_argv(path, service, args_override))
@@ -54,13 +54,16 @@ def check(path: Path, service: str, args_override: str | None) -> int:
     wall_s = time.perf_counter() - t0
     outputs = set(handler.outputs)
     recorded = [(r.topic, r.payload) for r in records if r.topic in outputs]
-    result = compare(recorded, replayed)
+    result = compare(recorded, replayed, exact=exact)
     for name, count in result.compared.items():
         print(f"  {name}: {count} messages compared")
     for diff in result.differences[:MAX_REPORTED]:
         print(f"  DIFF {diff}")
     if len(result.differences) > MAX_REPORTED:
         print(f"  ... and {len(result.differences) - MAX_REPORTED} more differences")
+    if result.rounded:
+        print(f"  {result.rounded} message(s) equal within float rounding "
+              f"(relative {FLOAT_RTOL:g}), not in bytes")
     verdict = "OK" if result.ok else f"FAILED ({len(result.differences)} differences)"
     print(f"replay check of {service} on {path}: {verdict} in {wall_s:.2f} s")
     for line in corrupt[:MAX_REPORTED]:
@@ -124,6 +127,9 @@ def main(argv: list[str]) -> int:
     p.add_argument("file", type=Path)
     p.add_argument("--service", choices=REPLAYABLE, help="service to check (with --check)")
     p.add_argument("--check", action="store_true", help="diff the service's outputs")
+    p.add_argument("--exact", action="store_true",
+                   help="with --check: outputs must equal the recording byte for byte (the "
+                        "default allows float rounding, which differs between CPUs)")
     p.add_argument("--args", default=None, help="the service's argv (default: recorded)")
     p.add_argument("--rate", type=float, default=1.0, help="playback speed factor")
     p.add_argument("--topics", nargs="*", default=None, help="play only these topics")
@@ -137,7 +143,7 @@ def main(argv: list[str]) -> int:
         if args.check:
             if not args.service:
                 p.error("--check needs --service")
-            return check(args.file, args.service, args.args)
+            return check(args.file, args.service, args.args, args.exact)
         if args.rate <= 0:
             p.error("--rate must be positive")
         return play(args.file, args, stop_on_signals())
