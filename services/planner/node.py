@@ -139,10 +139,19 @@ def build_handler(argv: list[str]) -> Executive:
         fp = FrontierParams(min_size_m=diameter_m, blacklist_radius_m=diameter_m)
         outline = sc.mapping_outline_m()  # an unknown room: the square the mapper maps
         return GreedyPlannerNode(mission, world, room_outline_m=outline, frontier_params=fp)
-    # the order search's wall-clock cap reads this process's clock (the core reads none)
-    return PlannerNode(mission, world, search_clock=time.perf_counter)
+    return PlannerNode(mission, world)
+
+
+def build_live_handler(argv: list[str]) -> Executive:
+    """The planner the live node runs: ``build_handler``'s, plus this process's clock for the
+    order search's wall-clock cap (``--search-wall-s``). Only the live node reads a clock;
+    replays and tests build with ``build_handler`` and depend on their inputs only."""
+    handler = build_handler(argv)
+    if isinstance(handler, PlannerNode):
+        handler.search_clock = time.perf_counter
+    return handler
 
 
 def main(argv: list[str]) -> int:
     """Entry point of ``eis service planner``."""
-    return service_main("planner", argv, build_handler, parse_args)
+    return service_main("planner", argv, build_live_handler, parse_args)

@@ -289,7 +289,6 @@ def test_an_estop_pauses_without_failures_and_release_resumes(grid_msg) -> None:
     ex.start()
     ex.handle(status(1, 2, 5 * S, START))
     consistent(ex, grid_msg, 5 * S)
-    group = ex.in_flight.group_id
     for t in (6, 8, 10):  # three e-stops in a row: more than MAX_FAILURES failures
         assert not ex.handle(estop(True))
         outs = list(ex.handle(status(ex.in_flight_id, 3, t * S, START, reason="e-stop engaged")))
@@ -298,7 +297,11 @@ def test_an_estop_pauses_without_failures_and_release_resumes(grid_msg) -> None:
         assert not ex.tick(1.0) and not ex.tick(50.0)  # held, not yet timed out
         outs = list(ex.handle(estop(False)))
         assert commands(outs), "no command after the release"
-    assert not ex.failures and not ex.excluded and ex.in_flight.group_id == group
+        plans = [o.msg for o in outs if o.topic is schema.PLAN]
+        # planned again at the release, from where the robot stands (the learned leg price
+        # may reorder equally valued groups), and the first planned group is the one sent
+        assert plans and plans[-1].groups[0].id == ex.in_flight.group_id
+    assert not ex.failures and not ex.excluded
 
 
 def test_an_estop_held_too_long_ends_the_mission_stopped(grid_msg) -> None:

@@ -134,13 +134,15 @@ def test_the_soft_deadline_still_sends_what_is_worth_its_lateness(grid_msg) -> N
 
 
 def test_the_search_is_capped_by_the_wall_clock_live_but_not_in_a_replay() -> None:
+    from services.planner.node import build_live_handler
     from services.replay.check import run_handler_offline
 
-    ex = build_handler(["--scenario", "paper_fig10", "--loss", "hard"])
+    assert build_handler(["--scenario", "paper_fig10", "--loss", "hard"])._search_budget() is None
+    ex = build_live_handler(["--scenario", "paper_fig10", "--loss", "hard"])
     budget = ex._search_budget()
     assert budget is not None and budget.time_s == 1.0 and budget.clock is not None
-    assert build_handler(["--scenario", "paper_fig10", "--search-wall-s", "0"]
-                         )._search_budget() is None
+    assert build_live_handler(["--scenario", "paper_fig10", "--search-wall-s", "0"]
+                              )._search_budget() is None
     run_handler_offline(ex, [])  # offline: the plan may depend on the recording only
     assert ex._search_budget() is None
 
