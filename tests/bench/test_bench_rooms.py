@@ -85,6 +85,7 @@ def test_rows_match_summaries_and_rooms(local_sweep: tuple[Path, str]) -> None:
     assert "% oracle" in stdout and "hard" in stdout
 
 
+@pytest.mark.slow  # CI's 20-minute budget: run with -m slow
 def test_ray_gives_the_same_csv(local_sweep: tuple[Path, str], tmp_path: Path) -> None:
     import ray  # in the test extra: this test must run in CI, not skip
 
@@ -155,6 +156,7 @@ def test_crashed_run_is_a_row_with_the_reason(local_sweep: tuple[Path, str], tmp
     assert "exit code 2" in row["error"] and "nosuch" in row["error"]
 
 
+@pytest.mark.slow  # CI's 20-minute budget: run with -m slow
 def test_a_run_with_a_random_kill_ends_as_the_undisturbed_one(local_sweep: tuple[Path, str],
                                                               tmp_path: Path) -> None:
     """--kill-random: the room's seed picks the service and the moment; eis up restarts it

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import pytest
 
 from services.mission.load import load_mission
 
@@ -99,6 +100,7 @@ def test_catalog_add_checks_the_photos(tmp_path: Path) -> None:
     assert "# my note" in mission.read_text()
 
 
+@pytest.mark.slow  # CI's 20-minute budget: run with -m slow
 def test_photos_calibrated_and_verified_in_the_simulator(tmp_path: Path) -> None:
     mission = tmp_path / "mission.toml"
     out = add(mission, "mug", "--size-m", "0.3", "0.3", "0.4", "--value", "80",

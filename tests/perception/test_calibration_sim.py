@@ -12,6 +12,7 @@ Run: ``pytest -m slow tests/perception/test_calibration_sim.py -s``.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from services.perception.core.appearance import AppearanceModel
 from services.perception.core.recognition import p_recog_at_yaw
@@ -70,6 +71,7 @@ def held_out(per_decile: int, seed: int):
     return np.array(pred), np.array(obs)
 
 
+@pytest.mark.slow  # CI's 20-minute budget: run with -m slow
 def test_p_recog_is_calibrated_on_held_out_views():
     pred, obs = held_out(PER_DECILE, seed=2024)
     assert len(pred) >= 300

@@ -78,6 +78,7 @@ def test_orientation_converges_fast_variant(rig, core):
         assert masses[0] >= 0.8, (name, masses)
 
 
+@pytest.mark.slow  # CI's 20-minute budget: run with -m slow
 def test_orientation_converges_in_90_percent_of_trials(rig, core):
     res = run_trials(rig, core, n_trials=12, seed=31)
     for name, masses in res.items():
