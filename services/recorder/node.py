@@ -23,8 +23,9 @@ file (``NAME.1.mcap``, ``NAME.2.mcap``, ... beside ``NAME.mcap``; ``mcap_io.next
 and serves the log from every segment. Its subscribers first ask each publisher's cache for
 its last samples (``mission_log.recovery_depth``): a sample it finds already stored in an
 earlier segment is skipped (:class:`Continuation`), one published before it subscribed (and
-at most :data:`RECOVERED_MAX_AGE_S` before) is stored at its publish time, where the lost
-life would have put it, and a gap in a publisher's sequence numbers (what no cache still
+at most :data:`RECOVERED_MAX_AGE_S` before), or arriving behind a later sample of its
+publisher (published while the subscription was on its way), is stored at its publish time,
+where the lost life would have put it, and a gap in a publisher's sequence numbers (what no cache still
 held) is counted and logged as lost. The node declares
 its liveliness token (``recorder``) once every subscriber is declared, so a launcher that waits
 for it loses no message. SIGINT/SIGTERM stop it: the queue is drained (for at most
@@ -149,6 +150,9 @@ class Recorder:
         self.continuation: Continuation | None = None  # a restarted recorder's earlier segments
         self.subscribed_at_ns = 0  # wall clock when the subscriptions were declared
         self.recovered: Counter[str] = Counter()  # stored from publishers' caches
+        # each publisher's newest sequence number stored in this life: a sample behind it
+        # came late from the publisher's cache (see _write)
+        self._newest_seq: dict[tuple[str, str], int] = {}
 
     def settled(self) -> bool:
         """Nothing received is waiting to be stored."""
@@ -259,6 +263,14 @@ class Recorder:
             return
         log_ns = sample.receive_ns
         recovered = 0 < self.subscribed_at_ns - publish_ns <= RECOVERED_MAX_AGE_S * 1e9
+        # Published just after the subscriptions were declared but before they reached the
+        # publisher, a sample comes only from the cache, after later live ones of the same
+        # publisher: behind that publisher's newest stored sequence number, it is late too
+        key = (sample.topic.name, sample.publisher)
+        if sample.publisher and sample.seq:
+            newest = self._newest_seq.get(key, 0)
+            recovered = recovered or (sample.seq < newest and publish_ns <= log_ns)
+            self._newest_seq[key] = max(newest, sample.seq)
         if recovered:
             log_ns = publish_ns  # where the recorder that missed it would have stored it
         entry = LogEntry(sample.topic.name, sample.payload, sample.seq, sample.source_ts_ns,

@@ -168,3 +168,24 @@ def test_replay_check_reports_a_corrupt_message(tmp_path: Path, capsys) -> None:
     err = capsys.readouterr().err
     assert "eis replay:" in err and "corrupt" in err and "/scan" in err
     assert "does not decode" in err
+
+
+def test_a_sample_the_cache_delivers_after_later_ones_is_stored_in_order(tmp_path: Path) -> None:
+    """A restarted recorder's subscription reaches a publisher a moment after it was declared:
+    what was published meanwhile arrives only from the publisher's cache, after later samples
+    of that publisher. It is stored at its publish time, so every topic reads in order."""
+    path = tmp_path / "r.mcap"
+    recorder = node.Recorder(McapRecordingWriter(path))
+    recorder.subscribed_at_ns = 1_000  # both were published after the subscriptions
+    scans = [codec.encode(scan_message(t_ns, 500)) for t_ns in (0, 1)]
+    for seq, publish_ns, receive_ns, payload in ((2, 2_100, 2_200, scans[1]),
+                                                 (1, 2_000, 2_300, scans[0])):
+        meta = Meta(schema.SCAN.name, "k", len(payload), receive_ns, seq=seq,
+                    source_ts_ns=publish_ns, gid=GID_A)
+        recorder.on_message(Received(schema.SCAN, None, meta, payload))
+    recorder.start()
+    recorder.stop()
+    stored = list(read_recording(path))
+    assert [r.payload for r in stored] == scans
+    assert [r.log_time_ns for r in stored] == [2_000, 2_200]
+    assert recorder.recovered == {"/scan": 1}
