@@ -13,7 +13,8 @@ or length, pans) is refused the same way, logged once per kind and counted in
 ``RobotIo.rejected``; an action still running after ``MAX_ACTION_S`` of robot time fails.
 The planning charge is interruptible like the action itself (stop, e-stop, watchdog,
 SIGTERM). The watchdog halts a running action when neither a command nor a heartbeat has
-arrived for ``--watchdog-s`` of wall time; with the simulator in lockstep it first holds the
+arrived for ``--watchdog-s`` of wall time (and none arrives in ``WATCHDOG_GRACE_S`` once
+robot_io waits for one: a busy robot_io is not a silent commander); with the simulator in lockstep it first holds the
 robot still, its clock stopped, for up to ``LOCKSTEP_HOLD_S`` (a crashed planner that
 ``eis up`` restarts finds the action where it was, so the mission ends as if nothing
 happened); it holds likewise while the recorder it has seen is down, so the restarted recorder
@@ -54,6 +55,11 @@ log = logging.getLogger("robot_io")
 ACCEPTED, RUNNING, DONE, FAILED = 0, 1, 2, 3
 MOTION_ACTIONS = ("move", "look_around", "observe", "verify")
 LOCKSTEP_HOLD_S = 60.0  # a restarted planner is back well within this (eis up retries)
+# before the watchdog fires, how long robot_io waits for contact already on its way: when
+# robot_io itself was busy (a long step, the GIL, a starved CPU), Zenoh's threads may not
+# yet have queued the heartbeats that came meanwhile; a quarter of the planner's 0.2 s
+# heartbeat period, a small part of any watchdog
+WATCHDOG_GRACE_S = 0.05
 
 
 def command_from_msg(msg: object) -> Command:
@@ -329,7 +335,8 @@ class _Interrupt:
         io = self.io
         for item in io.inbox.drain():
             self._take(item)
-        if time.monotonic() - io.last_contact > io.watchdog_s and not self.reason:
+        if (time.monotonic() - io.last_contact > io.watchdog_s and not self.reason
+                and not self._late_contact(io)):
             if io.hold_s > 0 and self._hold(io):
                 return bool(self.reason)
             self.reason = f"watchdog: no command or heartbeat for {io.watchdog_s:.1f} s"
@@ -338,6 +345,16 @@ class _Interrupt:
         if io.stop.is_set():
             self.reason = "robot_io shutting down"
         return bool(self.reason)
+
+    def _late_contact(self, io: RobotIo) -> bool:
+        """Whether a command or heartbeat arrives within ``WATCHDOG_GRACE_S``: a commander
+        is silent only if nothing is on its way once robot_io itself waits."""
+        item = io.inbox.get(timeout_s=WATCHDOG_GRACE_S)
+        if item is None:
+            return False
+        for got in (item, *io.inbox.drain()):
+            self._take(got)
+        return True
 
     def _hold(self, io: RobotIo) -> bool:
         """Lockstep: a silent planner (crashed, being restarted) holds the simulated robot

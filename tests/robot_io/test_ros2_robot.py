@@ -215,7 +215,7 @@ def test_watchdog_stops_the_robot_when_the_commander_dies(rig: Rig) -> None:
     """A planner-like process sends a move and heartbeats; SIGKILLed mid-move, the robot gets
     a zero twist within 0.5 s (robot_io --watchdog-s 0.3)."""
     w = rig.watch
-    w.heartbeat.clear()  # only the commander keeps robot_io's watchdog fed
+    rig.heartbeats(False)  # only the commander keeps robot_io's watchdog fed
     try:
         x, _, _ = w.pose()
         goal = "1.2,1.0" if x > 2.3 else "3.4,1.0"
@@ -238,7 +238,7 @@ def test_watchdog_stops_the_robot_when_the_commander_dies(rig: Rig) -> None:
         sent = json.loads(rig.output("commander").splitlines()[-1])
         assert sent["sent"] == 1
     finally:
-        w.heartbeat.set()
+        rig.heartbeats(True)
 
 
 FAULTS = {

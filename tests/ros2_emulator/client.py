@@ -1,8 +1,8 @@
 """Test-side helpers: watch the emulator's ground truth, talk to robot_io over the contract.
 
 :class:`Watch` holds one contract :class:`~services.bus.zenoh_bus.Bus` (domain 0) that
-subscribes to robot_io's outputs and sends commands (with a heartbeat thread, which a test
-can pause), plus the emulator's ``emu/truth`` / ``emu/cmd`` keys and its control channel.
+subscribes to robot_io's outputs and sends commands (the rig's heartbeat process keeps them
+alive), plus the emulator's ``emu/truth`` / ``emu/cmd`` keys and its control channel.
 """
 
 from __future__ import annotations
@@ -23,9 +23,10 @@ DONE, FAILED = 2, 3
 class Watch:
     """Everything a ros2-backend test observes and sends (see the module docstring)."""
 
-    # 20 Hz against robot_io's 0.3 s watchdog in the rig: a test process busy decoding (the
-    # GIL) for 0.2 s must not look like a dead commander
-    def __init__(self, endpoint: str, heartbeat_hz: float = 20.0) -> None:
+    # heartbeats come from the rig's own heartbeat process (Rig.heartbeats), not from here:
+    # this process's garbage collection of what it received (0.15 s measured late in the
+    # suite) must not look like a dead commander to robot_io's 0.3 s watchdog
+    def __init__(self, endpoint: str) -> None:
         self.bus = Bus(BusConfig(connect=(endpoint,)), "ros2-test")
         self.lock = threading.Lock()
         self.received: dict[str, list[Received]] = defaultdict(list)
@@ -41,12 +42,6 @@ class Watch:
         ]
         self._control = session.declare_publisher("emu/control")
         self.next_id = 100
-        self.heartbeat = threading.Event()  # set: heartbeats flow
-        self.heartbeat.set()
-        self._stop = threading.Event()
-        self._period = 1.0 / heartbeat_hz
-        self._beat = threading.Thread(target=self._heartbeats, daemon=True)
-        self._beat.start()
 
     def _on_received(self, r: Received) -> None:
         with self.lock:
@@ -61,12 +56,6 @@ class Watch:
         data = json.loads(sample.payload.to_bytes())
         with self.lock:
             self.cmds.append(data)
-
-    def _heartbeats(self) -> None:
-        while not self._stop.wait(self._period):
-            if self.heartbeat.is_set():
-                msg = codec.make(schema.ROBOT_COMMAND.type, command_id=0, action="heartbeat")
-                self.bus.publish(schema.ROBOT_COMMAND, msg)
 
     # --- queries -------------------------------------------------------------------------
     def messages(self, topic: schema.Topic) -> list[Received]:
@@ -123,8 +112,6 @@ class Watch:
         self.bus.publish(schema.ESTOP, codec.make(schema.ESTOP.type, data=engaged))
 
     def close(self) -> None:
-        self._stop.set()
-        self._beat.join()
         self.bus.close()
 
 

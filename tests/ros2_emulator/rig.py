@@ -1,5 +1,7 @@
 """A test rig: a private Zenoh hub, the ROS 2 emulator, robot_io (ros2 backend), optionally
-the mapper, each as its own process, and a :class:`~tests.ros2_emulator.client.Watch`.
+the mapper, a heartbeat process (``tests.ros2_emulator.commander`` without a path: what
+keeps the test's commands alive, as a planner's heartbeats do), each as its own process, and
+a :class:`~tests.ros2_emulator.client.Watch`.
 
 Used by tests/robot_io/test_ros2_*.py (module-scoped, so several tests share one rig).
 """
@@ -7,6 +9,7 @@ Used by tests/robot_io/test_ros2_*.py (module-scoped, so several tests share one
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -55,6 +58,7 @@ class Rig:
             **(env or {}),
         }
         self.watch = Watch(self.endpoint)
+        self.start("heartbeat", "tests.ros2_emulator.commander", "--heartbeat-hz", "20")
         self.start("emulator", "tests.ros2_emulator", *emulator_args)
         self.start("robot_io", "services.cli", "service", "robot_io", "--backend", "ros2",
                    "--watchdog-s", str(watchdog_s), *robot_io_args)
@@ -62,7 +66,7 @@ class Rig:
             self.start("mapper", "services.cli", "service", "mapper", "--mission",
                        ROOM_MISSION)
         if wait:
-            nodes = ["robot_io", "mapper"] if mapper else ["robot_io"]
+            nodes = ["robot_io", "heartbeat", "mapper"] if mapper else ["robot_io", "heartbeat"]
             missing = self.watch.bus.wait_for_nodes(nodes, 40.0)
             if missing:
                 logs = "\n".join(self.output(n)[-3000:] for n in self.procs)
@@ -78,11 +82,16 @@ class Rig:
         self.procs[name] = proc
         return proc
 
+    def heartbeats(self, on: bool) -> None:
+        """Pause (SIGSTOP) or resume (SIGCONT) the heartbeat process."""
+        self.procs["heartbeat"].send_signal(signal.SIGCONT if on else signal.SIGSTOP)
+
     def output(self, name: str) -> str:
         path = self.log_dir / f"{name}.log"
         return path.read_text(errors="replace") if path.exists() else ""
 
     def close(self) -> None:
+        self.heartbeats(True)  # a stopped process would not see the SIGTERM
         for proc in self.procs.values():
             if proc.poll() is None:
                 proc.terminate()
