@@ -18,18 +18,18 @@ Every stored message is also kept in memory and served to a restarted service
 thread owns the file.
 
 A recorder restarted after a crash (``--continue``, or ``EIS_RECOVER=1`` as ``eis up``'s
-Supervisor starts it) never overwrites what was recorded: it continues in the next segment
-file (``NAME.1.mcap``, ``NAME.2.mcap``, ... beside ``NAME.mcap``; ``mcap_io.next_segment_path``)
-and serves the log from every segment. Its subscribers first ask each publisher's cache for
-its last samples (``mission_log.recovery_depth``): a sample it finds already stored in an
-earlier segment is skipped (:class:`Continuation`), one published before it subscribed (and
-at most :data:`RECOVERED_MAX_AGE_S` before), or arriving behind a later sample of its
-publisher (published while the subscription was on its way), is stored at its publish time,
-where the lost life would have put it, and a gap in a publisher's sequence numbers (what no cache still
-held) is counted and logged as lost. The node declares
-its liveliness token (``recorder``) once every subscriber is declared, so a launcher that waits
-for it loses no message. SIGINT/SIGTERM stop it: the queue is drained (for at most
-:data:`DRAIN_S`), the file finalised with its summary, and a one-line summary logged.
+Supervisor starts it) never overwrites what was recorded: it continues in the next segment file
+(``NAME.1.mcap``, ``NAME.2.mcap``, ... beside ``NAME.mcap``; ``mcap_io.next_segment_path``) and
+serves the log from every segment. Its subscribers first ask each publisher's cache for its
+last samples (``mission_log.recovery_depth``): a sample it finds already stored in an earlier
+segment is skipped (:class:`Continuation`), one published before it subscribed (and at most
+:data:`RECOVERED_MAX_AGE_S` before), or arriving behind a later sample of its publisher
+(published while the subscription was on its way), is stored at its publish time, where the
+lost life would have put it, and a gap in a publisher's sequence numbers (what no cache still
+held) is counted and logged as lost. The node declares its liveliness token (``recorder``) once
+every subscriber is declared, so a launcher that waits for it loses no message. SIGINT/SIGTERM
+stop it: the queue is drained (for at most :data:`DRAIN_S`), the file finalised with its
+summary, and a one-line summary logged.
 """
 
 from __future__ import annotations

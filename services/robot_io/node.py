@@ -6,21 +6,20 @@ Outputs: ``/clock``, ``/tf``, ``/odom``, ``/scan``, ``/camera/image_raw``, ``/ca
 ``/camera/camera_info``, ``/robot/status`` (accepted, running, done, failed + reason).
 
 One action runs at a time: a new command while one runs is rejected (``failed``, "busy"),
-except ``stop``, which halts at once. A bad command (unknown action, NaN or out-of-room
-target, a path through a wall) gets ``failed`` with the reason and the robot does not move.
-A command asking for more than ``services.bus.limits`` allows (planning charge, path points
-or length, pans) is refused the same way, logged once per kind and counted in
-``RobotIo.rejected``; an action still running after ``MAX_ACTION_S`` of robot time fails.
-The planning charge is interruptible like the action itself (stop, e-stop, watchdog,
-SIGTERM). The watchdog halts a running action when neither a command nor a heartbeat has
-arrived for ``--watchdog-s`` of wall time (and none arrives in ``WATCHDOG_GRACE_S`` once
-robot_io waits for one: a busy robot_io is not a silent commander); with the simulator in lockstep it first holds the
-robot still, its clock stopped, for up to ``LOCKSTEP_HOLD_S`` (a crashed planner that
-``eis up`` restarts finds the action where it was, so the mission ends as if nothing
-happened); it holds likewise while the recorder it has seen is down, so the restarted recorder
-misses nothing. Clock modes (ARCHITECTURE.md): ``lockstep`` runs
-actions as fast as the machine allows, time advancing only through them; ``realtime`` paces
-sim time to wall time times ``--rate``.
+except ``stop``, which halts at once. A bad command (unknown action, NaN or out-of-room target,
+a path through a wall) gets ``failed`` with the reason and the robot does not move. A command
+asking for more than ``services.bus.limits`` allows (planning charge, path points or length,
+pans) is refused the same way, logged once per kind and counted in ``RobotIo.rejected``; an
+action still running after ``MAX_ACTION_S`` of robot time fails. The planning charge is
+interruptible like the action itself (stop, e-stop, watchdog, SIGTERM). The watchdog halts a
+running action when neither a command nor a heartbeat has arrived for ``--watchdog-s`` of wall
+time (and none arrives in ``WATCHDOG_GRACE_S`` once robot_io waits for one: a busy robot_io is
+not a silent commander); with the simulator in lockstep it first holds the robot still, its
+clock stopped, for up to ``LOCKSTEP_HOLD_S`` (a crashed planner that ``eis up`` restarts finds
+the action where it was, so the mission ends as if nothing happened); it holds likewise while
+the recorder it has seen is down, so the restarted recorder misses nothing. Clock modes
+(ARCHITECTURE.md): ``lockstep`` runs actions as fast as the machine allows, time advancing only
+through them; ``realtime`` paces sim time to wall time times ``--rate``.
 """
 
 from __future__ import annotations
