@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from matplotlib.path import Path
-from scipy.spatial.distance import pdist
 
 from .types import ClassPrior
 
@@ -44,6 +42,10 @@ def mean_distance_in_region_m(area_m2: float, polygon_m: tuple = (), n_side: int
     Deterministic: a regular grid of points inside the polygon, mean pairwise distance. With
     no polygon the region is taken as a square of the same area (mean distance 0.5214 a).
     """
+    # imported here: every process loads this module (mission types), few call this
+    from matplotlib.path import Path
+    from scipy.spatial.distance import pdist
+
     poly = np.asarray(polygon_m, dtype=float).reshape(-1, 2) if len(polygon_m) else None
     if poly is None or poly.shape[0] < 3 or not np.all(np.isfinite(poly)):
         return 0.5214 * float(np.sqrt(max(area_m2, 0.0)))
