@@ -44,5 +44,6 @@ def test_close_reads_json_text_and_nan() -> None:
     assert close('{"a": [1.0, 2.0]}', '{"a": [1.0, 2.0000000000000004]}')
     assert not close('{"a": [1.0, 2.0]}', '{"a": [1.0, 2.0], "b": 1}')
     assert close(math.nan, math.nan) and not close(math.nan, 1.0)
+    assert close(0.0, 3e-17) and not close(0.0, 1e-9)  # zero up to rounding
     assert not close("1.0", 1.0) and not close(True, 1.0)
     assert close([1, 2], [1, 2]) and not close([1, 2], [1, 2, 3])

@@ -1,17 +1,17 @@
 """``eis replay FILE --service NAME --check``: does a fresh service reproduce the recording?
 
-A fresh handler of the service (built with the argv the recording says it ran with) is fed
-the recorded inputs in log-time order, in-process; its outputs are compared, per topic and in
+A fresh handler of the service (built with the argv the recording says it ran with) is fed the
+recorded inputs in log-time order, in-process; its outputs are compared, per topic and in
 order, with the outputs the live service published. Equal CDR bytes match; otherwise the two
 messages are decoded and match when every field is equal, floating-point numbers within a
-relative ``FLOAT_RTOL`` (also inside JSON text fields). Why not bytes only: numpy picks its
-SIMD kernels by CPU (AVX-512 or not), which changes the order of float sums, so a recording
-made on one machine replays with last-bit differences (1e-15 relative, measured) on another;
-every discrete decision and every number beyond rounding must still agree. ``exact=True``
-asks for bytes. Heartbeats are liveness traffic, not behaviour, and are left out of the
-comparison. A recorded input that does not
-decode is skipped, as the live bus dropped it, and reported (``corrupt``); a recorded output
-that does not decode is a difference.
+relative ``FLOAT_RTOL`` or an absolute ``FLOAT_ATOL`` (also inside JSON text fields). Why not
+bytes only: numpy picks its SIMD kernels by CPU (AVX-512 or not), which changes the order of
+float sums, so a recording made on one machine replays with last-bit differences (1e-15
+relative, measured) on another; every discrete decision and every number beyond rounding must
+still agree. ``exact=True`` asks for bytes. Heartbeats are liveness traffic, not behaviour, and
+are left out of the comparison. A recorded input that does not decode is skipped, as the live
+bus dropped it, and reported (``corrupt``); a recorded output that does not decode is a
+difference.
 """
 
 from __future__ import annotations
@@ -31,8 +31,10 @@ from services.bus.zenoh_bus import Meta, Received
 
 MAX_REPORTED = 20
 # relative tolerance of a float field: far above the 1e-15 of a CPU's SIMD rounding, far
-# below any change of behaviour (a plan's time printed to 1e-3 s is 1e-5 of 60 s)
+# below any change of behaviour (a plan's time printed to 1e-3 s is 1e-5 of 60 s); and an
+# absolute one for values that are zero up to rounding (1e-12 m, s or probability)
 FLOAT_RTOL = 1e-9
+FLOAT_ATOL = 1e-12
 
 
 @dataclass
@@ -125,7 +127,8 @@ def _json_or(value: Any) -> Any:
 
 
 def close(a: Any, b: Any, rtol: float = FLOAT_RTOL) -> bool:
-    """Whether two decoded values are equal, floats within ``rtol`` (NaN equals NaN)."""
+    """Whether two decoded values are equal, floats within ``rtol`` or ``FLOAT_ATOL`` (NaN
+    equals NaN)."""
     a, b = _json_or(a), _json_or(b)
     if isinstance(a, dict) and isinstance(b, dict):
         return a.keys() == b.keys() and all(close(a[k], b[k], rtol) for k in a)
@@ -137,7 +140,7 @@ def close(a: Any, b: Any, rtol: float = FLOAT_RTOL) -> bool:
         fa, fb = float(a), float(b)
         if math.isnan(fa) or math.isnan(fb):
             return math.isnan(fa) and math.isnan(fb)
-        return math.isclose(fa, fb, rel_tol=rtol, abs_tol=0.0) or fa == fb
+        return math.isclose(fa, fb, rel_tol=rtol, abs_tol=FLOAT_ATOL) or fa == fb
     return a == b
 
 
