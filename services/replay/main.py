@@ -26,7 +26,13 @@ from services.bus.cli_args import add_bus_args, bus_config
 from services.bus.lifecycle import setup_logging, stop_on_signals
 from services.bus.mcap_io import RecordingError, read_metadata, read_recording
 from services.bus.zenoh_bus import Bus
-from services.replay.check import FLOAT_RTOL, MAX_REPORTED, compare, run_handler_offline
+from services.replay.check import (
+    FLOAT_ATOL,
+    FLOAT_RTOL,
+    MAX_REPORTED,
+    compare,
+    run_handler_offline,
+)
 
 log = logging.getLogger("replay")
 
@@ -63,7 +69,7 @@ def check(path: Path, service: str, args_override: str | None, exact: bool = Fal
         print(f"  ... and {len(result.differences) - MAX_REPORTED} more differences")
     if result.rounded:
         print(f"  {result.rounded} message(s) equal within float rounding "
-              f"(relative {FLOAT_RTOL:g}), not in bytes")
+              f"(relative {FLOAT_RTOL:g}, absolute {FLOAT_ATOL:g}), not in bytes")
     verdict = "OK" if result.ok else f"FAILED ({len(result.differences)} differences)"
     print(f"replay check of {service} on {path}: {verdict} in {wall_s:.2f} s")
     for line in corrupt[:MAX_REPORTED]:
