@@ -1,4 +1,5 @@
-"""Simulator speed: LRF scan, 640x480 render, real-time factor of a walk with sensors on.
+"""Simulator speed: LRF scan (cast, or kept from the same pose), 640x480 render, real-time
+factor of a walk with sensors on.
 
 Run:  python benchmarks/sim.py [--scenario paper_fig10] [--repeats 20] [--walk-s 60]
 
@@ -56,6 +57,12 @@ def main() -> None:
         robot = SimRobot(world, np.random.default_rng(scenario.seed))
         lrf, cam = scenario.sensors.lrf, scenario.sensors.camera
         scan_ms = _median_ms(robot.scan, args.repeats)
+        # robot_io's LRF (static world): a scan from the previous scan's pose, as while the
+        # robot dwells to verify, keeps its true ranges and only draws noise
+        robot.lrf.static_world = True
+        robot.scan()
+        kept_ms = _median_ms(robot.scan, args.repeats)
+        robot.lrf.static_world = False
         cp = robot.camera_pose()
         view = p.computeViewMatrix(cp.eye_m.tolist(), (cp.eye_m + cp.rotation[:, 2]).tolist(),
                                    (-cp.rotation[:, 1]).tolist(), physicsClientId=world.client)
@@ -94,7 +101,8 @@ def main() -> None:
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"scenario {args.scenario}: world build {build_ms:.0f} ms (load avg {load:.1f})")
     print(f"LRF scan, {lrf.fov_deg:.0f} deg / {lrf.step_deg} deg = {robot.lrf.angles_rad.size} "
-          f"beams: {scan_ms:.2f} ms median of {args.repeats}")
+          f"beams: {scan_ms:.2f} ms median of {args.repeats}; from the previous scan's pose "
+          f"in a static world {kept_ms:.3f} ms ({scan_ms / kept_ms:.0f}x)")
     print(f"render {cam.width_px}x{cam.height_px} TinyRenderer: getCameraImage {raw_ms:.1f} ms, "
           f"SimRobot.render (rgb + noisy depth) {render_ms:.1f} ms")
     print(f"walk: {sim_s:.1f} sim s with {n_scans} scans ({lrf.rate_hz:g} Hz) and {n_frames} "

@@ -56,11 +56,19 @@ def check_pose(pose: Pose2) -> Pose2:
 
 
 class Lrf:
-    """A planar laser range finder (``rayTestBatch``) in a World's client."""
+    """A planar laser range finder (``rayTestBatch``) in a World's client.
 
-    def __init__(self, spec: LrfSpec, client: int) -> None:
+    ``static_world``: nothing but the robot (which the rays never hit) moves in the world, so
+    a scan from the pose of the previous one has the same true ranges; they are kept and
+    not cast again (a robot dwelling to verify scans the same pose at 10 Hz). Noise is
+    drawn for every scan either way. Off by default: tests move bodies between scans.
+    """
+
+    def __init__(self, spec: LrfSpec, client: int, static_world: bool = False) -> None:
         self.spec = spec
         self.client = client
+        self.static_world = static_world
+        self._last: tuple[Pose2, np.ndarray] | None = None
         self.angle_min_rad = -math.radians(spec.fov_deg) / 2.0
         self.angle_increment_rad = math.radians(spec.step_deg)
         self.angles_rad = self.angle_min_rad + self.angle_increment_rad * np.arange(spec.n_beams)
@@ -69,6 +77,8 @@ class Lrf:
     def true_ranges(self, pose: Pose2) -> np.ndarray:
         """Noise-free ranges (REP 117 conventions) from a pose."""
         x, y, yaw = check_pose(pose)
+        if self.static_world and self._last is not None and self._last[0] == (x, y, yaw):
+            return self._last[1].copy()
         a = self.angles_rad + yaw
         h = self.spec.height_m
         origin = np.array([x, y, h])
@@ -80,8 +90,10 @@ class Lrf:
             physicsClientId=self.client,
         )
         frac = np.array([hit[2] if hit[0] >= 0 else np.inf for hit in hits])
-        ranges = frac * self.spec.range_max_m
-        return self._conventions(ranges)
+        ranges = self._conventions(frac * self.spec.range_max_m)
+        if self.static_world:
+            self._last = ((x, y, yaw), ranges.copy())
+        return ranges
 
     def scan(self, pose: Pose2, rng: np.random.Generator | None) -> np.ndarray:
         """Ranges with Gaussian noise (none if rng is None), REP 117 conventions."""

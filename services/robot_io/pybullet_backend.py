@@ -73,6 +73,7 @@ class PyBulletBackend(Backend):
         self.scenario = scenario
         self.world = World(scenario, texture_px=texture_px)
         self.robot = SimRobot(self.world, np.random.default_rng(seed))
+        self.robot.lrf.static_world = True  # only the robot moves in this backend's world
         # the robot's declared dwell per scan + image (robot.capture_s), which the planner's
         # time model uses too
         self.capture_s = scenario.robot.capture_s if capture_s is None else float(capture_s)

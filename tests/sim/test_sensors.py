@@ -62,6 +62,36 @@ def test_lrf_conventions_and_no_self_hits(fig10_world):
             lrf.true_ranges(bad)
 
 
+def test_a_static_world_lrf_casts_a_repeated_pose_once(fig10, monkeypatch):
+    """robot_io's world is static but for the robot: a scan from the previous scan's pose
+    reuses its true ranges (noise still drawn per scan), a new pose casts again, and the
+    scans equal those of an LRF that casts every time."""
+    import pybullet as pb
+
+    from sim.robot import SimRobot
+    from sim.world import World
+
+    with World(fig10) as world:
+        cached = SimRobot(world, np.random.default_rng(5))
+        plain = SimRobot(world, np.random.default_rng(5))
+        cached.lrf.static_world = True
+        casts = []
+        real = pb.rayTestBatch
+        monkeypatch.setattr(pb, "rayTestBatch", lambda *a, **k: casts.append(1) or real(*a, **k))
+        poses = [(2.0, 2.0, 0.3), (2.0, 2.0, 0.3), (2.0, 2.0, 0.3), (2.0, 2.1, 0.3)]
+        a = [cached.lrf.scan(q, cached._rng_lrf) for q in poses]
+        assert len(casts) == 2  # the repeated pose was cast once
+        b = [plain.lrf.scan(q, plain._rng_lrf) for q in poses]
+        assert len(casts) == 2 + len(poses)
+        for x, y in zip(a, b, strict=True):
+            assert np.array_equal(x, y)
+        assert not np.array_equal(a[0], a[1])  # fresh noise on the repeated pose
+        kept = cached.lrf.true_ranges(poses[-1])
+        kept[:] = 0.0  # a caller's copy: the kept ranges are not changed through it
+        assert np.array_equal(cached.lrf.true_ranges(poses[-1]),
+                              plain.lrf.true_ranges(poses[-1]))
+
+
 def test_camera_info(fig10_world):
     _, robot = fig10_world
     info = robot.camera_info()
