@@ -37,14 +37,15 @@ Time estimates: every command's duration is estimated by the robot's declared mo
 the yaw rate, walk at v_robot, turn to the final heading, dwell per image) from the robot's
 actual pose, so for the simulator they are exact. Planning, which does not know the
 headings of future legs, adds a quarter turn per verification and per observation, and
-per leg what legs have cost beyond the field's distance / v so far: the mean, over the moves
-sent, of the motion model on the path walked minus the field's time (first turn, turns at
-corners and doorways, detours around unknown space), from a one-leg prior of a quarter turn
-(``_leg_turn_s``). Actual durations are compared with these estimates (minus the
-planning charge they include); under the hard deadline (L3) every estimate is scaled by the
-worst ratio seen (clamped to 1 .. ``MAX_TIME_RATIO``): what the model cannot know (a real
-robot's acceleration, slip) is learned, and starts at 1 because the model is the robot's
-own declared behaviour. The first action (heading unknown) teaches nothing.
+per leg a quarter turn for its first turn (heading unknown) plus what legs have cost beyond
+that and the field's distance / v so far: the mean, over the moves sent, of the motion model
+on the path walked minus its first turn and the field's time (turns at corners and doorways,
+detours around unknown space), from a one-leg prior of none (``_leg_turn_s``). Actual
+durations are compared with these estimates (minus the planning charge they include);
+under the hard deadline (L3) every estimate is scaled by the worst ratio seen (clamped to
+1 .. ``MAX_TIME_RATIO``): what the model cannot know (a real robot's acceleration, slip) is
+learned, and starts at 1 because the model is the robot's own declared behaviour. The
+first action (heading unknown) teaches nothing.
 
 The hard-deadline invariant (``_issue``): under L3 no command is sent unless the estimated
 end of it and of the commands queued after it, plus the estimated way home from where they
@@ -646,12 +647,15 @@ class Executive:
                        leg_turn_s=self._leg_turn_s(turn_s) * scale)
 
     def _leg_turn_s(self, allowance_s: float) -> float:
-        """What a leg costs beyond field distance / v: the mean, over the moves sent so far,
-        of the motion model on the path walked (its first turn from the robot's heading,
-        its turns at corners, its detours around unknown space) minus the field's time;
-        the prior, one pseudo-leg, is the quarter turn a leg of unknown heading needs."""
+        """What a leg costs beyond field distance / v: its first turn, from a heading that
+        planning does not know (the quarter turn of ``allowance_s``), plus the mean, over
+        the moves sent so far, of what the path walked costs beyond that turn and the
+        field's time (turns at corners, detours around unknown space), from a prior of one
+        pseudo-leg with none. A sent leg's own first turn is not learned from: it depends
+        on where the robot happened to face (after the look-around, typically half a turn
+        away), not on the legs still to plan."""
         n = len(self.leg_excess_s)
-        return max((allowance_s + sum(self.leg_excess_s)) / (1 + n), 0.0)
+        return max(allowance_s + sum(self.leg_excess_s) / (1 + n), 0.0)
 
     def _steps_for(self, plan: Plan) -> list[Step]:
         action = plan.next_action
@@ -754,7 +758,9 @@ class Executive:
                                if math.isfinite(self.robot_yaw) else math.nan)
             if step.action == "move" and math.isfinite(step.estimate_s) \
                     and math.isfinite(step.plan_s):
-                self.leg_excess_s.append(step.estimate_s - step.plan_s)
+                path = np.column_stack([step.fields["path_x_m"], step.fields["path_y_m"]])
+                first_s = self.mission.motion.first_turn_s(self.robot_xy, self.robot_yaw, path)
+                self.leg_excess_s.append(step.estimate_s - first_s - step.plan_s)
         cid = self.next_id
         self.next_id += 1
         step.charge_s = self.mission.planning_charge_s if charge else 0.0

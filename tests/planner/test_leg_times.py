@@ -3,9 +3,10 @@
 - Walk paths are pulled taut along their whole length, not only at the grid path's corners,
   so a leg around one corner turns once; they stay on cells the robot may stand on; a last
   segment shorter than a cell's diagonal is not walked (two turns in place for centimetres).
-- What a leg costs beyond field distance / v is learned from the moves the executive sends
-  (the motion model on the path walked minus the field's time), from a one-leg prior of a
-  quarter turn, and it prices every leg of the next plan.
+- What a leg costs beyond field distance / v is a quarter turn (its first turn, heading
+  unknown) plus what is learned from the moves the executive sends (the motion model on the
+  path walked minus its first turn and the field's time), and it prices every leg of the
+  next plan.
 - Under the soft deadline the executive does not start a group whose estimated end plus
   the way home (motion model, turns included) adds more loss than the group is worth.
 - Under the hard deadline the way home must fit after every first part of the queued steps,
@@ -20,6 +21,7 @@ import json
 import math
 
 import numpy as np
+import pytest
 
 from services.bus import schema
 from services.mapper.core.grid_map import GridGeometry
@@ -83,10 +85,32 @@ def test_the_leg_turn_is_learned_from_the_moves_sent(grid_msg) -> None:
     step = ex.in_flight
     assert step.action == "move" and math.isfinite(step.plan_s)
     path = np.column_stack([step.fields["path_x_m"], step.fields["path_y_m"]])
-    model_s, _ = ex.mission.motion.path_s(START, ex.robot_yaw, path)
-    assert ex.leg_excess_s == [model_s - step.plan_s]
-    expected = max((allowance_s + model_s - step.plan_s) / 2.0, 0.0)
+    motion = ex.mission.motion
+    model_s, _ = motion.path_s(START, ex.robot_yaw, path)
+    first_s = motion.first_turn_s(START, ex.robot_yaw, path)
+    assert first_s == motion.turn_s(ex.robot_yaw, math.atan2(path[0, 1] - START[1],
+                                                             path[0, 0] - START[0]))
+    # the leg's own first turn is not learned from; its corners and detours are
+    assert ex.leg_excess_s == [model_s - first_s - step.plan_s]
+    expected = max(allowance_s + (model_s - first_s - step.plan_s) / 2.0, 0.0)
     assert math.isclose(ex._planning_params().leg_turn_s, expected * ex._scale())
+
+
+def test_a_first_turn_of_half_a_turn_does_not_price_the_legs_after_it() -> None:
+    """The move after the look-around starts facing away from its target: that turn is the
+    heading the robot happened to have, and the next legs are priced a quarter turn."""
+    from services.planner.core.motion import MotionModel
+
+    m = MotionModel(v_robot_m_s=0.5, yaw_rate_rad_s=0.8, capture_s=1.0, t_verify_s=3.0)
+    path = np.array([[2.0, 0.0]])
+    assert m.first_turn_s((0.0, 0.0), math.pi, path) == pytest.approx(math.pi / 0.8)
+    assert m.first_turn_s((0.0, 0.0), 0.0, path) == 0.0
+    assert m.first_turn_s((0.0, 0.0), 0.0, np.zeros((0, 2))) == 0.0
+    # a path that starts with a duplicate of the start point turns towards the next one
+    assert m.first_turn_s((0.0, 0.0), 0.0, np.array([[0.0, 0.0], [0.0, 1.0]])) == \
+        pytest.approx(0.5 * math.pi / 0.8)
+    total_s, _ = m.path_s((0.0, 0.0), math.pi, path)
+    assert total_s == pytest.approx(math.pi / 0.8 + 4.0)
 
 
 def _pessimistic(ex, factor: float) -> None:

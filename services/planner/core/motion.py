@@ -58,6 +58,15 @@ class MotionModel:
             yaw = end_yaw_rad
         return total, yaw
 
+    def first_turn_s(self, start_xy: Sequence[float], start_yaw_rad: float,
+                     path_xy: np.ndarray) -> float:
+        """The turn in place before the first step of ``path_xy`` (0 for an empty path)."""
+        x, y = float(start_xy[0]), float(start_xy[1])
+        for px, py in np.asarray(path_xy, dtype=float).reshape(-1, 2):
+            if math.hypot(px - x, py - y) >= 1e-9:
+                return self.turn_s(start_yaw_rad, math.atan2(py - y, px - x))
+        return 0.0
+
     def dwell_s(self, action: str, n_pans: int) -> float:
         """Dwell of an observe/verify/look_around with ``n_pans`` head pans (>= 1 image)."""
         per = self.t_verify_s if action == "verify" else self.capture_s
