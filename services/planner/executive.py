@@ -54,7 +54,9 @@ t_limit. Otherwise the group is dropped and the planner plans again without it (
 if nothing else fits). Under L2 the same estimates feed the loss: a group is dropped the
 same way when the loss its steps add (home after them rather than now) exceeds its value.
 A candidate first seen on the way home is planned (at most
-``MAX_HOME_REPLANS`` times) before the mission ends.
+``MAX_HOME_REPLANS`` times) before the mission ends. Under L3, before going home, the
+looks the planner rejected by its own estimate are estimated as they would be sent, and the
+most valuable one that fits is sent (``_last_look``).
 
 Paths are the map's shortest paths pulled taut wherever the straight segment stays on cells
 the robot may stand on (``WorldModel.pull_straight``, taken every cell along the path, not
@@ -105,6 +107,7 @@ MAX_TIME_RATIO = 2.0
 HEARTBEAT_S = 0.2
 MAX_HOME_REPLANS = 3  # new candidates seen on the way home: plan again at most this often
 ESTOP_TIMEOUT_S = 120.0  # an e-stop held this long (wall clock) ends the mission
+MAX_LAST_LOOKS = 6  # rejected single looks the executive estimates exactly per plan
 GUARD_FREE = ("initial", "home", "replan")  # steps the deadline check never holds back
 WAIT_WARN_S = 10.0
 WAIT_GIVE_UP_S = 120.0  # a state still not consistent after this (wall) ends the mission
@@ -597,11 +600,45 @@ class Executive:
         self.plans.append(self._plan_record(plan))
         self.group_values = {g.id: float(g.value) for g in plan.groups}
         outputs = [Output(schema.PLAN, self._plan_msg(plan))]
-        steps = self._steps_for(plan)
+        steps = self._steps_for(plan) or self._last_look(plan)
         if not steps:
             return outputs + self._go_home(self._why_home(plan))
         self.queue = steps[1:]
         return outputs + self._issue(steps[0], charge=True)
+
+    def _last_look(self, plan: Plan) -> list[Step]:
+        """Under the hard deadline, before going home: the most valuable single look that
+        the planner rejected but that fits by the guard's own estimate ('' problem from
+        ``_deadline_problem``). The planner prices every leg and verification with
+        allowances for headings it does not know (a quarter turn each); here the robot's
+        heading and both paths are known, so the look is estimated as it would be sent.
+        At most ``MAX_LAST_LOOKS`` looks are estimated (a path each) per plan."""
+        if not self.mission.hard_deadline or self.mission.motion is None:
+            return []
+        looks = sorted(((float(lk["value"]), d["id"], lk) for d in plan.dropped
+                        for lk in d.get("looks", ())), key=lambda t: (-t[0], t[1]))
+        for _, gid, lk in looks[:MAX_LAST_LOOKS]:
+            cid = gid.removeprefix("obj:")
+            c = self.world.candidate(cid)
+            if c is None or c.state != 0 or gid in self.excluded or cid in self.excluded \
+                    or self.verify_attempts[cid] >= MAX_VERIFY_ATTEMPTS:
+                continue
+            target = (float(lk["viewpoint_m"][0]), float(lk["viewpoint_m"][1]))
+            move = self._move_step(target, gid, self._travel_s(target))
+            if move is None:
+                continue
+            obj = (float(c.position.x), float(c.position.y))
+            steps = [move] if move.fields["path_x_m"] else []
+            steps.append(Step("verify", {"yaw_rad": bearing(target, obj), "pan_rad": [0.0],
+                                         "target_id": cid},
+                              self.mission.params.t_verify_s, gid, target))
+            if not self._deadline_problem(steps, charge=True):
+                self.verify_attempts[cid] += 1
+                log.info("last look at %s from %s: fits by the guard's estimate (the "
+                         "planner's was %.1f s)", cid, np.round(target, 2).tolist(),
+                         float(lk["look_s"]))
+                return steps
+        return []
 
     def _search_budget(self) -> SearchBudget | None:
         """The order search's deterministic work budget, capped by the mission's wall-clock

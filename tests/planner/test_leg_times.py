@@ -192,3 +192,48 @@ def test_the_hard_guard_keeps_the_home_reserve_after_every_step(grid_msg) -> Non
     assert "home reserve" in guard(end_s + 0.5 * reserve_s)  # fits t_limit, not the reserve
     # the planner plans against the same reserve
     assert ex._planning_loss().t_limit_s == ex.mission.loss.t_limit_s - reserve_s
+
+
+def _look_plan(cid: str, viewpoint: list[float]):
+    """A plan with no group: the planner rejected a single look at ``cid`` from
+    ``viewpoint`` by its own estimate (with its heading allowances)."""
+    from services.planner.core import Plan
+
+    return Plan([], 0.0, 0.0, 0.0, 0.0, 0.0, {}, dropped=[
+        {"id": "obj:" + cid, "reason": "one look: no viewpoint from which a look ends in time",
+         "looks": [{"viewpoint_m": viewpoint, "value": 50.0, "look_s": 99.0}]}])
+
+
+def test_a_rejected_look_is_sent_when_the_guards_own_estimate_fits(grid_msg) -> None:
+    """Before going home under L3, the executive estimates the planner's rejected single
+    looks as it would send them (the robot's heading, both paths): one that fits t_limit
+    less the home reserve is sent, one that does not is not, and none under L1."""
+    ex = build_handler(["--scenario", "paper_fig10", "--loss", "hard", "--t-limit", "60"])
+    ex.start()
+    ex.handle(status(1, 2, 5 * S, START))
+    consistent(ex, grid_msg, 5 * S, regions={"entries": None})
+    cid = "B-1"
+    plan = _look_plan(cid, [2.8, 3.9])  # 1 m in front of B-1
+    steps = ex._last_look(plan)
+    assert [s.action for s in steps] == ["move", "verify"]
+    assert steps[1].fields["target_id"] == cid and ex.verify_attempts[cid] == 1
+    verify_yaw = steps[1].fields["yaw_rad"]
+    assert verify_yaw == pytest.approx(math.atan2(4.9 - 3.9, 0.0))  # it faces B-1
+    steps_s, home_s = ex._projected_s(steps)
+    end_s = ex._elapsed_s() + ex.mission.planning_charge_s + steps_s + home_s
+    reserve_s = ex._home_reserve_s()
+
+    def with_limit(t_limit_s: float) -> list:
+        ex.mission = dataclasses.replace(
+            ex.mission, loss=dataclasses.replace(ex.mission.loss, t_limit_s=t_limit_s))
+        return ex._last_look(plan)
+
+    assert with_limit(end_s + reserve_s + 0.01) != []
+    attempts = ex.verify_attempts[cid]
+    assert with_limit(end_s + reserve_s - 0.01) == []  # fits t_limit, not the reserve
+    assert ex.verify_attempts[cid] == attempts  # no attempt counted for a look not sent
+    soft = build_handler(["--scenario", "paper_fig10", "--loss", "none"])
+    soft.start()
+    soft.handle(status(1, 2, 5 * S, START))
+    consistent(soft, grid_msg, 5 * S, regions={"entries": None})
+    assert soft._last_look(plan) == []

@@ -16,7 +16,7 @@ from services.planner.core import (
     loss_l3,
     plan_observations,
 )
-from services.planner.core.planner import GOAL, ROBOT, prepare
+from services.planner.core.planner import GOAL, LAST_LOOKS_PER_CANDIDATE, ROBOT, prepare
 from tests.planner.helpers import SMALL_CLASSES as CLASSES
 from tests.planner.helpers import SMALL_MODEL as MODEL
 from tests.planner.helpers import SMALL_PARAMS as PARAMS
@@ -94,3 +94,13 @@ def test_no_look_when_no_viewpoint_ends_in_time():
     assert plan.steps == [] and plan.next_action.kind == "go_home"
     look = prepare(STATE, PARAMS, loss, TT, MODEL, one_look={"A-1"})
     assert look.groups == [] and any("one look" in d["reason"] for d in look.dropped)
+    # the plan still names the most valuable viewpoints of the look that did not fit, for
+    # the executive's own estimate (Executive._last_look)
+    (drop,) = [d for d in plan.dropped if d.get("looks")]
+    assert drop["id"] == "obj:A-1"
+    values = [lk["value"] for lk in drop["looks"]]
+    assert 0 < len(values) <= LAST_LOOKS_PER_CANDIDATE and values == sorted(values)[::-1]
+    _, idx, p, t_look, prep = _times()
+    best = [prep.ctx.points[i].tolist() for i in idx[p == p.max()]]
+    assert drop["looks"][0]["viewpoint_m"] in best
+    assert values[0] == pytest.approx(100.0 * p.max())

@@ -38,6 +38,7 @@ import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -264,7 +265,11 @@ def plan_observations(
     if not looks:
         return plan
     _, alt = planned(split, looks)
-    return alt if _better(alt, plan) else plan
+    if _better(alt, plan):
+        return alt
+    # the looks that did not fit still name their viewpoints (Executive._last_look)
+    plan.dropped = [*plan.dropped, *(d for d in alt.dropped if d.get("looks"))]
+    return plan
 
 
 def _better(a: Plan, b: Plan) -> bool:
@@ -300,8 +305,8 @@ class _Build:
     errors: list[str] = field(default_factory=list)
     dropped: list[dict] = field(default_factory=list)
 
-    def drop(self, item_id: str, reason: str) -> None:
-        self.dropped.append({"id": item_id, "reason": reason})
+    def drop(self, item_id: str, reason: str, **extra: Any) -> None:
+        self.dropped.append({"id": item_id, "reason": reason, **extra})
         log.info("planner: dropped %s: %s", item_id, reason)
 
 
@@ -643,7 +648,8 @@ def _one_look_group(b: _Build, out: _Groups, ctx: VerifyContext, state: PlannerS
     gain = np.where(np.isfinite(lateness), value * p - lateness, -np.inf)
     k = int(np.lexsort((look_s, -gain))[0])
     if not np.isfinite(gain[k]):
-        b.drop(gid, "one look: no viewpoint from which a look ends in time")
+        b.drop(gid, "one look: no viewpoint from which a look ends in time",
+               looks=_best_looks(ctx.points, idx, value * p, look_s))
         return
     x = int(idx[k])
     out.add(GroupSummary(gid, "objects", [cv.id], value * float(p[k]), t_verify, "one_look",
@@ -651,6 +657,22 @@ def _one_look_group(b: _Build, out: _Groups, ctx: VerifyContext, state: PlannerS
                          {"order": [x], "p_recog": float(p[k]), "full_value": value,
                           "entry_m": ctx.points[x].tolist()}),
             np.array([x]), x, [cv], None)
+
+
+LAST_LOOKS_PER_CANDIDATE = 3
+"""Viewpoints a one-look attempt that does not fit by the planner's estimate still names
+(the most valuable first), for the executive's exact check (``Executive._last_look``)."""
+
+
+def _best_looks(points: np.ndarray, idx: np.ndarray, value: np.ndarray, look_s: np.ndarray
+                ) -> list[dict]:
+    """Up to LAST_LOOKS_PER_CANDIDATE reachable viewpoints by V * P_recog (then sooner):
+    the planner's look time carries allowances for headings it does not know, so a look it
+    rejects may still fit by the executive's estimate from the robot's actual pose."""
+    ok = np.isfinite(look_s) & (value > 0)
+    order = [int(i) for i in np.lexsort((look_s, -value)) if ok[i]]
+    return [{"viewpoint_m": points[idx[i]].tolist(), "value": float(value[i]),
+             "look_s": float(look_s[i])} for i in order[:LAST_LOOKS_PER_CANDIDATE]]
 
 
 def _region_groups(b: _Build, out: _Groups, ctx: VerifyContext, state: PlannerState,
