@@ -43,6 +43,24 @@ def _median_ms(fn, repeats: int) -> float:
     return statistics.median(times)
 
 
+def _cast_lists_vs_arrays_ms(robot: SimRobot, client: int, repeats: int) -> tuple[float, float]:
+    """Median ms of one scan's rayTestBatch given lists (``.tolist()``) or (N, 3) arrays."""
+    from sim.sensors import SENSOR_RAY_MASK
+
+    lrf = robot.lrf
+    x, y, yaw = robot.pose
+    a = lrf.angles_rad + yaw
+    origin = np.array([x, y, lrf.spec.height_m])
+    starts = np.repeat(origin[None], len(a), axis=0)
+    ends = origin + np.stack([np.cos(a), np.sin(a), np.zeros_like(a)], 1) * lrf.spec.range_max_m
+
+    def cast(s, e):
+        return p.rayTestBatch(s, e, collisionFilterMask=SENSOR_RAY_MASK, physicsClientId=client)
+
+    return (_median_ms(lambda: cast(starts.tolist(), ends.tolist()), repeats),
+            _median_ms(lambda: cast(starts, ends), repeats))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="paper_fig10")
@@ -63,6 +81,7 @@ def main() -> None:
         robot.scan()
         kept_ms = _median_ms(robot.scan, args.repeats)
         robot.lrf.static_world = False
+        lists_ms, arrays_ms = _cast_lists_vs_arrays_ms(robot, world.client, args.repeats)
         cp = robot.camera_pose()
         view = p.computeViewMatrix(cp.eye_m.tolist(), (cp.eye_m + cp.rotation[:, 2]).tolist(),
                                    (-cp.rotation[:, 1]).tolist(), physicsClientId=world.client)
@@ -103,6 +122,8 @@ def main() -> None:
     print(f"LRF scan, {lrf.fov_deg:.0f} deg / {lrf.step_deg} deg = {robot.lrf.angles_rad.size} "
           f"beams: {scan_ms:.2f} ms median of {args.repeats}; from the previous scan's pose "
           f"in a static world {kept_ms:.3f} ms ({scan_ms / kept_ms:.0f}x)")
+    print(f"rayTestBatch of those beams from Python lists {lists_ms:.2f} ms, from the arrays "
+          f"Lrf passes {arrays_ms:.2f} ms ({lists_ms / arrays_ms:.2f}x)")
     print(f"render {cam.width_px}x{cam.height_px} TinyRenderer: getCameraImage {raw_ms:.1f} ms, "
           f"SimRobot.render (rgb + noisy depth) {render_ms:.1f} ms")
     print(f"walk: {sim_s:.1f} sim s with {n_scans} scans ({lrf.rate_hz:g} Hz) and {n_frames} "

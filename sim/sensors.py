@@ -83,11 +83,10 @@ class Lrf:
         h = self.spec.height_m
         origin = np.array([x, y, h])
         dirs = np.stack([np.cos(a), np.sin(a), np.zeros_like(a)], axis=1)
-        starts = np.broadcast_to(origin, dirs.shape)
+        starts = np.repeat(origin[None], len(a), axis=0)
         ends = origin + dirs * self.spec.range_max_m
-        hits = p.rayTestBatch(
-            starts.tolist(), ends.tolist(), collisionFilterMask=SENSOR_RAY_MASK,
-            physicsClientId=self.client,
+        hits = p.rayTestBatch(  # takes (N, 3) arrays as they are: no lists to build
+            starts, ends, collisionFilterMask=SENSOR_RAY_MASK, physicsClientId=self.client,
         )
         frac = np.array([hit[2] if hit[0] >= 0 else np.inf for hit in hits])
         ranges = self._conventions(frac * self.spec.range_max_m)
