@@ -627,11 +627,8 @@ class Executive:
             move = self._move_step(target, gid, self._travel_s(target))
             if move is None:
                 continue
-            obj = (float(c.position.x), float(c.position.y))
             steps = [move] if move.fields["path_x_m"] else []
-            steps.append(Step("verify", {"yaw_rad": bearing(target, obj), "pan_rad": [0.0],
-                                         "target_id": cid},
-                              self.mission.params.t_verify_s, gid, target))
+            steps.append(self._verify_step(target, [c], gid))
             if not self._deadline_problem(steps, charge=True):
                 self.verify_attempts[cid] += 1
                 log.info("last look at %s from %s: fits by the guard's estimate (the "
@@ -730,15 +727,21 @@ class Executive:
         members = [c for c in members if c.id not in self.excluded]
         if not members:
             return self._replan_now()
+        steps.append(self._verify_step(target, members, action.group_id))
+        return steps
+
+    def _verify_step(self, target: tuple[float, float], members: Sequence[Any],
+                     group_id: str) -> Step:
+        """Verify ``members`` from ``target``: face their mean bearing, one head pan per
+        member if they lie more than 20 deg apart."""
         bearings = [bearing(target, (c.position.x, c.position.y)) for c in members]
         yaw = math.atan2(np.mean(np.sin(bearings)), np.mean(np.cos(bearings)))
         spread = max(abs(math.remainder(b - yaw, 2 * math.pi)) for b in bearings)
         pans = [0.0] if spread < math.radians(20) else \
             [math.remainder(b - yaw, 2 * math.pi) for b in bearings]
-        steps.append(Step("verify", {"yaw_rad": yaw, "pan_rad": pans,
-                                     "target_id": "+".join(c.id for c in members)},
-                          self.mission.params.t_verify_s * len(pans), action.group_id, target))
-        return steps
+        return Step("verify", {"yaw_rad": yaw, "pan_rad": pans,
+                               "target_id": "+".join(c.id for c in members)},
+                    self.mission.params.t_verify_s * len(pans), group_id, target)
 
     def _replan_now(self) -> list[Step]:
         """After dropping a group: plan again at once (no robot action in between)."""
