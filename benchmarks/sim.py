@@ -4,7 +4,8 @@ factor of a walk with sensors on.
 Run:  python benchmarks/sim.py [--scenario paper_fig10] [--repeats 20] [--walk-s 60]
 
 Prints the median scan time (1081 beams), the median render time (raw getCameraImage and the
-full SimRobot.render with depth conversion and noise), and the real-time factor (sim seconds
+full SimRobot.render with depth conversion and noise), the render time with the floor as one
+box against the tiles the world draws it in, and the real-time factor (sim seconds
 per wall second) of a scripted walk with the LRF at its rate (10 Hz) and the camera at its
 walking rate (1 Hz). Wall-clock timing lives only here, never in sim/.
 """
@@ -28,7 +29,7 @@ import pybullet as p  # noqa: E402
 
 from sim.robot import SimRobot  # noqa: E402
 from sim.scenario import load_scenario  # noqa: E402
-from sim.world import World  # noqa: E402
+from sim.world import FLOOR_RGBA, FLOOR_TILE_M, World  # noqa: E402
 
 WALK = [(3.5, 2.6), (6.45, 2.6), (6.45, 4.9), (5.0, 4.9), (6.45, 4.9), (6.45, 2.6), (3.5, 2.6),
         (0.6, 2.75)]
@@ -59,6 +60,56 @@ def _cast_lists_vs_arrays_ms(robot: SimRobot, client: int, repeats: int) -> tupl
 
     return (_median_ms(lambda: cast(starts.tolist(), ends.tolist()), repeats),
             _median_ms(lambda: cast(starts, ends), repeats))
+
+
+class _BoxFloorWorld(World):
+    """The world as it was built before :data:`sim.world.FLOOR_TILE_M`: the floor drawn as
+    one box, built first (the body order is the drawing order)."""
+
+    def _build(self) -> None:
+        self._first = True
+        super()._build()
+
+    def _box_body(self, *args, **kwargs) -> int:  # the first box made is the old floor
+        if self._first:
+            self._first = False
+            outline = np.asarray(self.scenario.room.outline_m, dtype=float)
+            self._old_floor = self._old_floor_body(outline.min(axis=0) - 3.0,
+                                                   outline.max(axis=0) + 3.0)
+        return super()._box_body(*args, **kwargs)
+
+    def _floor_body(self, lo_m: np.ndarray, hi_m: np.ndarray) -> int:
+        return self._old_floor
+
+    def _old_floor_body(self, lo_m: np.ndarray, hi_m: np.ndarray) -> int:
+        half = [float(hi_m[0] - lo_m[0]) / 2.0, float(hi_m[1] - lo_m[1]) / 2.0, 0.05]
+        cid = self.client
+        col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid)
+        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=FLOOR_RGBA,
+                                  physicsClientId=cid)
+        centre = [float(lo_m[0] + hi_m[0]) / 2.0, float(lo_m[1] + hi_m[1]) / 2.0, -half[2]]
+        body = p.createMultiBody(0.0, col, vis, centre, physicsClientId=cid)
+        self.static_body_ids.append(body)
+        return body
+
+
+def _floor_box_vs_tiles_ms(scenario, repeats: int) -> tuple[float, float, int]:
+    """Median ms of a full render over a few poses in the world with its tiled floor and in
+    the same world with the floor as one box, interleaved, and how many pixels differ."""
+    with World(scenario) as tiled, _BoxFloorWorld(scenario) as boxed:
+        robots = {w: SimRobot(w, np.random.default_rng(0)) for w in (tiled, boxed)}
+        start = robots[tiled].pose
+        poses = [start, (3.0, 3.0, 2.5), (6.0, 2.5, -2.0), (2.0, 1.5, 0.6)]
+        times: dict[World, list[float]] = {tiled: [], boxed: []}
+        frames: dict[World, list[np.ndarray]] = {}
+        for _ in range(max(2, repeats // 4)):
+            for w in (boxed, tiled):
+                t0 = time.perf_counter()
+                frames[w] = [robots[w].camera.render(q).rgb for q in poses]
+                times[w].append((time.perf_counter() - t0) * 1e3 / len(poses))
+        differ = sum(int(np.any(a != b, axis=2).sum())
+                     for a, b in zip(frames[boxed], frames[tiled], strict=True))
+    return statistics.median(times[boxed]), statistics.median(times[tiled]), differ
 
 
 def main() -> None:
@@ -93,6 +144,7 @@ def main() -> None:
             max(5, args.repeats // 2),
         )
         render_ms = _median_ms(robot.render, max(5, args.repeats // 2))
+        box_ms, tiles_ms, floor_differ = _floor_box_vs_tiles_ms(scenario, args.repeats)
 
         # scripted walk, sensors at their rates, until walk_s of sim time
         n_scans = n_frames = 0
@@ -126,6 +178,9 @@ def main() -> None:
           f"Lrf passes {arrays_ms:.2f} ms ({lists_ms / arrays_ms:.2f}x)")
     print(f"render {cam.width_px}x{cam.height_px} TinyRenderer: getCameraImage {raw_ms:.1f} ms, "
           f"SimRobot.render (rgb + noisy depth) {render_ms:.1f} ms")
+    print(f"floor drawn first as one box {box_ms:.1f} ms per frame, last in tiles of "
+          f"{FLOOR_TILE_M:g} m {tiles_ms:.1f} ms ({box_ms / tiles_ms:.2f}x); "
+          f"{floor_differ} rgb pixels differ")
     print(f"walk: {sim_s:.1f} sim s with {n_scans} scans ({lrf.rate_hz:g} Hz) and {n_frames} "
           f"frames ({cam.rate_walking_hz:g} Hz) in {wall_s:.2f} wall s -> "
           f"real-time factor {sim_s / wall_s:.1f}x")

@@ -180,6 +180,32 @@ def box_mesh(size_m: tuple[float, float, float], atlas_px: tuple[int, int], face
     }
 
 
+FLOOR_TILE_M = 1.0
+"""Largest floor tile drawn. TinyRenderer rasterises a triangle over its whole screen
+bounding box and clips triangles that cross the near plane; the floor, 3 m wider than the
+room on every side, as one box face was 40 % of a 640x480 frame's time. In tiles of 1 m, and
+made last (see ``_build``), the same frames render 1.2x faster, pixel for pixel the same
+(``python benchmarks/sim.py`` prints both); smaller tiles cost more triangles than they
+save."""
+
+
+def floor_tiles(size_m: tuple[float, float], tile_m: float) -> dict:
+    """Vertices, indices, UVs and normals of a horizontal rectangle centred at the origin,
+    facing up, cut into a grid of tiles of at most ``tile_m`` a side."""
+    nx, ny = (max(1, int(np.ceil(s / tile_m - 1e-9))) for s in size_m)
+    xs = np.linspace(-size_m[0] / 2.0, size_m[0] / 2.0, nx + 1)
+    ys = np.linspace(-size_m[1] / 2.0, size_m[1] / 2.0, ny + 1)
+    verts = [[float(x), float(y), 0.0] for y in ys for x in xs]
+    idx: list[int] = []
+    for j in range(ny):
+        for i in range(nx):
+            a = j * (nx + 1) + i
+            c = a + nx + 1
+            idx += [a, a + 1, c + 1, a, c + 1, c]  # counter-clockwise seen from above
+    return {"vertices": verts, "indices": idx, "uvs": [[0.5, 0.5]] * len(verts),
+            "normals": [[0.0, 0.0, 1.0]] * len(verts)}
+
+
 @dataclass(frozen=True)
 class BoxPart:
     """One box of a compound body, in the body's frame (x, y at the footprint centre, z = 0
@@ -317,6 +343,27 @@ class World:
         )
         return body
 
+    def _floor_body(self, lo_m: np.ndarray, hi_m: np.ndarray) -> int:
+        """The floor: a 0.1 m box below z = 0 for collision; drawn as its top face only, in
+        tiles of at most :data:`FLOOR_TILE_M` (:func:`floor_tiles`). The floor is not an
+        obstacle."""
+        cid = self.client
+        half = [float(hi_m[0] - lo_m[0]) / 2.0, float(hi_m[1] - lo_m[1]) / 2.0, 0.05]
+        col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid)
+        vis = p.createVisualShape(p.GEOM_MESH, rgbaColor=FLOOR_RGBA, physicsClientId=cid,
+                                  visualFramePosition=[0.0, 0.0, half[2]],
+                                  **floor_tiles((2 * half[0], 2 * half[1]), FLOOR_TILE_M))
+        body = p.createMultiBody(
+            baseMass=0.0,
+            baseCollisionShapeIndex=col,
+            baseVisualShapeIndex=vis,
+            basePosition=[float(lo_m[0] + hi_m[0]) / 2.0, float(lo_m[1] + hi_m[1]) / 2.0,
+                          -half[2]],
+            physicsClientId=cid,
+        )
+        self.static_body_ids.append(body)
+        return body
+
     def _compound_body(
         self,
         center_xy: tuple[float, float],
@@ -430,11 +477,6 @@ class World:
         p.resetSimulation(physicsClientId=cid)
         p.setGravity(0, 0, 0, physicsClientId=cid)  # everything is kinematic
         outline = np.asarray(s.room.outline_m, dtype=float)
-        lo, hi = outline.min(axis=0) - 3.0, outline.max(axis=0) + 3.0
-        floor_size = (float(hi[0] - lo[0]), float(hi[1] - lo[1]), 0.1)
-        floor_centre = (float((lo[0] + hi[0]) / 2), float((lo[1] + hi[1]) / 2))
-        self.floor_id = self._box_body(floor_centre, -0.1, floor_size, 0.0, FLOOR_RGBA, "floor")
-        self.obstacles.pop()  # the floor is not an obstacle
         n_outline = len(s.wall_segments()) - len(s.walls)
         for k, w in enumerate(s.wall_segments()):
             is_outline = k < n_outline
@@ -457,6 +499,11 @@ class World:
             self.objects.append(ObjectPose(d.id, d.colour_of, False, d.texture_seed,
                                            (d.position_m[0], d.position_m[1], d.z_m + size[2] / 2),
                                            d.yaw_rad, size, body))
+        # the floor last: TinyRenderer draws bodies in the order they were made and shades a
+        # pixel only if it is nearer than what is drawn there, so the floor behind furniture
+        # and beyond the walls is never shaded (1.1x a frame, the same pixels)
+        lo, hi = outline.min(axis=0) - 3.0, outline.max(axis=0) + 3.0
+        self.floor_id = self._floor_body(lo, hi)
 
     # -- ground truth ---------------------------------------------------------------------
 

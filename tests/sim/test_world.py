@@ -7,7 +7,16 @@ import pybullet as p
 import pytest
 
 from sim import geometry as geo
-from sim.world import OCC_FREE, OCC_OCCUPIED, OCC_OUTSIDE, SENSOR_RAY_MASK, World, box_mesh
+from sim.world import (
+    FLOOR_RGBA,
+    OCC_FREE,
+    OCC_OCCUPIED,
+    OCC_OUTSIDE,
+    SENSOR_RAY_MASK,
+    World,
+    box_mesh,
+    floor_tiles,
+)
 
 CLOSET = [(4.15, 3.15), (5.85, 3.15), (5.85, 5.5), (4.15, 5.5)]  # paper_fig10's unknown region
 
@@ -73,6 +82,47 @@ def test_box_mesh_uvs_and_winding():
     for t in range(12):  # every triangle is counter-clockwise seen from outside
         a, b, c = (v[i] for i in m["indices"][3 * t: 3 * t + 3])
         assert np.dot(np.cross(b - a, c - a), n[m["indices"][3 * t]]) > 0
+
+
+def test_floor_tiles_cover_the_rectangle_facing_up():
+    m = floor_tiles((13.0, 11.5), 1.0)
+    v, idx = np.asarray(m["vertices"]), np.asarray(m["indices"]).reshape(-1, 3)
+    assert len(idx) == 2 * 13 * 12  # ceil(11.5) = 12 rows of tiles
+    assert np.allclose(v.min(axis=0), [-6.5, -5.75, 0]) and np.allclose(v.max(axis=0),
+                                                                        [6.5, 5.75, 0])
+    a, b, c = v[idx[:, 0]], v[idx[:, 1]], v[idx[:, 2]]
+    cross_z = np.cross(b - a, c - a)[:, 2]
+    assert np.all(cross_z > 0)  # counter-clockwise from above: the renderer keeps them
+    assert np.isclose(cross_z.sum() / 2.0, 13.0 * 11.5)  # the tiles cover it exactly once
+    side = np.abs(np.diff(v[:, 0].reshape(13, 14), axis=1))
+    assert side.max() <= 1.0 + 1e-9
+
+
+def test_tiled_floor_renders_where_the_plane_is(fig10_world):
+    """Pixels below the walls' foot are floor: its colour, and the depth of the z = 0 plane
+    along each pixel's ray (the tiles leave no gap and no seam)."""
+    world, robot = fig10_world
+    cam = robot.camera  # render() without an rng: depth straight from the depth buffer
+    pose = (1.5, 1.5, 0.6)  # looking across the room from near a corner
+    f = cam.render(pose)
+    h, w = f.depth_m.shape
+    info = cam.info
+    u, v = np.meshgrid(np.arange(w), np.arange(h))
+    rays = np.stack([(u - info.cx) / info.fx, (v - info.cy) / info.fy, np.ones_like(u, float)])
+    rays_map = np.einsum("ij,jhw->ihw", f.camera_pose.rotation, rays)
+    eye_z = f.camera_pose.eye_m[2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        plane_depth = np.where(rays_map[2] < 0, eye_z / -rays_map[2], np.inf)
+    floor = f.segmentation == world.floor_id
+    assert floor.mean() > 0.2
+    assert np.allclose(f.depth_m[floor], plane_depth[floor], rtol=0.01)
+    grey = np.round(np.asarray(FLOOR_RGBA[:3]) * 255)
+    assert np.all(np.abs(f.rgb[floor].astype(float) - grey).max(axis=1) < 60)
+    # every pixel whose ray meets the plane within the room, before anything else, is floor
+    nearest_other = np.where(floor, np.inf, f.depth_m)
+    seen_floor = (plane_depth < nearest_other - 0.05) & (plane_depth < 4.0)
+    assert seen_floor.mean() > 0.1
+    assert not np.any(seen_floor & ~floor)
 
 
 def test_close_is_idempotent(fig10):
