@@ -166,7 +166,8 @@ def parse_mission(data: Mapping[str, Any], source: str = "",
         look_around_pan_rad=None if pd["look_around_pan_rad"] is None
         else tuple(float(x) for x in pd["look_around_pan_rad"]),
         look_around_deg=float(pd["look_around_deg"]),
-        unlooked_regions=bool(pd["unlooked_regions"]), core=MappingProxyType(core))
+        unlooked_regions=bool(pd["unlooked_regions"]),
+        verify_still_images=bool(pd["verify_still_images"]), core=MappingProxyType(core))
     outline = None if m.room is None else tuple(
         (float(x), float(y)) for x, y in m.room.outline_m)
     model = None if m.appearance_model is None else \

@@ -161,6 +161,7 @@ class PlannerMissionKeys(Table):
     look_around_pan_rad: tuple[float, ...] | None = None
     look_around_deg: Positive = 180.0
     unlooked_regions: bool = True
+    verify_still_images: bool = True
 
 
 def _core_field(name: str, hint: Any, default: Any) -> tuple[Any, Any]:

@@ -134,6 +134,9 @@ class PlannerParams:
     look_around_pan_rad: tuple[float, ...] | None = None
     look_around_deg: float = 180.0
     unlooked_regions: bool = True
+    # perception also SIFT-matches every image the camera took standing still (the capture
+    # of an observation or a look-around), not only the images of verify actions
+    verify_still_images: bool = True
     core: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
 
     def _core(self, name: str) -> Any:

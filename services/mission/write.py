@@ -29,7 +29,8 @@ def mission_to_dict(m: Mission, base_dir: Path) -> dict[str, Any]:
                                "inlier_threshold": p.inlier_threshold}
     if p.look_around_pan_rad is not None:
         planner["look_around_pan_rad"] = list(p.look_around_pan_rad)
-    planner |= {"look_around_deg": p.look_around_deg, "unlooked_regions": p.unlooked_regions}
+    planner |= {"look_around_deg": p.look_around_deg, "unlooked_regions": p.unlooked_regions,
+                "verify_still_images": p.verify_still_images}
     planner |= {k: (list(v) if isinstance(v, tuple) else v) for k, v in p.core.items()}
     out: dict[str, Any] = {"name": m.name}
     if m.description:

@@ -7,10 +7,14 @@ Outputs: ``/perception/candidates`` (eis_msgs/CandidateArray: id, class, positio
 covariance, state, orientation belief, inliers history; ``last_image_stamp`` = every image
 up to it processed) and ``/perception/markers`` (visualization_msgs/MarkerArray).
 
-Every image feeds colour detection and the tracker; SIFT verification runs on the images of
-``verify`` actions only (the paper's two observation actions: observe for the map and
-candidates, verify by local features). Prior knowledge: the mission's catalog (per-face
-reference images and box sizes) and its appearance model (default: the shipped one).
+Every image feeds colour detection and the tracker. SIFT verification runs on the images of
+``verify`` actions and, unless the mission says ``verify_still_images = false`` (the paper's
+protocol: observe for the map and candidates, verify by local features), on every image the
+camera took standing still: the capture of an observation or a look-around, whose camera
+pose (``/tf``) did not change through the half of the robot's declared capture dwell
+(``robot.capture_s``) before it. Images taken while walking or turning are not matched.
+Prior knowledge: the mission's catalog (per-face reference images and box sizes) and its
+appearance model (default: the shipped one).
 
 Acknowledgements are independent of each other: one still waiting for its last image never
 holds back a later one that is complete. A ``/robot/status`` (or image) stamped further
@@ -22,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -56,6 +61,10 @@ RUNNING = 1
 # this long in wall time (a part was lost: a fault) is dropped, live only (tick).
 FRAME_WAIT_WALL_S = 10.0
 COLOURS = {0: (0.0, 1.0, 0.0), 1: (0.0, 0.5, 1.0), 2: (0.5, 0.5, 0.5)}
+# A camera "still" through its window moved less than this (localisation jitter of a standing
+# robot; a camera creeping 2 cm or turning 1 deg in a quarter second blurs by under a pixel)
+STILL_TOLERANCE_M = 0.02
+STILL_TOLERANCE_RAD = 0.0175
 
 
 @dataclass
@@ -74,6 +83,8 @@ class PerceptionHandler(ReactiveHandler):
     images: dict[int, Any] = field(default_factory=dict)
     depths: dict[int, Any] = field(default_factory=dict)
     verify_windows: list[list[Any]] = field(default_factory=list)  # [start, end] stamps
+    # SIFT also on an image whose camera stood still this long before it (None: verify only)
+    still_s: float | None = None
     acks: list[tuple[int, int, str]] = field(default_factory=list)  # (upto, image, action)
     seen_image_ns: int = 0
     last_image_ns: int = 0
@@ -211,8 +222,9 @@ class PerceptionHandler(ReactiveHandler):
         depth_m = _depth_array(depth)
         if rgb is None or depth_m is None:
             return self._drop(stamp_ns, f"malformed image ({image.encoding}, {depth.encoding})")
+        verify = self._is_verify(stamp_ns) or self._is_still(image.header.frame_id, stamp_ns, cam)
         self.core.process_frame(stamp_ns / 1e9, rgb, image.encoding, depth_m, self.intrinsics,
-                                pose, verify=self._is_verify(stamp_ns))
+                                pose, verify=verify)
         self.last_image_ns = max(self.last_image_ns, stamp_ns)
         return True
 
@@ -220,6 +232,22 @@ class PerceptionHandler(ReactiveHandler):
         """Whether the image was taken during a verify action (by stamp: order-proof)."""
         return any(start <= stamp_ns and (end is None or stamp_ns <= end)
                    for start, end in self.verify_windows)
+
+    def _is_still(self, frame_id: str, stamp_ns: int, cam: Any) -> bool:
+        """Whether the camera (pose ``cam`` at the image's stamp) stood still through the
+        ``still_s`` before it, by ``/tf`` (which arrives in stamp order, so what it holds
+        that far back is settled once the image's own pose is: order-proof)."""
+        if self.still_s is None:
+            return False
+        try:
+            was = self.tf.lookup(schema.FRAME_MAP, frame_id or schema.FRAME_CAMERA,
+                                 stamp_ns - round(self.still_s * 1e9))
+        except TfLookupError:
+            return False
+        moved_m = math.dist((cam.x_m, cam.y_m, cam.z_m), (was.x_m, was.y_m, was.z_m))
+        turned_rad = max(abs(math.remainder(cam.yaw_rad - was.yaw_rad, math.tau)),
+                         abs(cam.pitch_rad - was.pitch_rad))
+        return moved_m <= STILL_TOLERANCE_M and turned_rad <= STILL_TOLERANCE_RAD
 
     def _drop(self, stamp_ns: int, why: str) -> bool:
         self.frames_dropped += 1
@@ -312,9 +340,12 @@ def build_handler(argv: list[str]) -> PerceptionHandler:
     sizes = {name: c.size_m for name, c in mission.catalog.items()}
     # SIFT of the reference faces is kept on disk between processes (same result, computed
     # once per machine): services.perception.ref_store
+    # robot_io captures after dwelling capture_s; half of it tells such an image from one
+    # taken while walking or turning, with room for the pose samples' spacing
+    still_s = mission.robot.capture_s / 2.0 if mission.planner.verify_still_images else None
     return PerceptionHandler(PerceptionCore(reference_images(mission), sizes,
                                             model=appearance_model(mission),
-                                            ref_store=default_store()))
+                                            ref_store=default_store()), still_s=still_s)
 
 
 def main(argv: list[str]) -> int:
