@@ -18,13 +18,15 @@ same loss (``services.planner.core.make_loss``), and charges only lower bounds o
   a footprint corner; only walls and solid furniture taller than the camera block it (wall
   centre lines, furniture diagonals: permissive). No such cell: unreachable.
 - Dwell: one verification image, ``t_verify_s`` (the PyBullet backend dwells
-  ``scenario.planner.t_verify_s`` per head pan of a ``verify``; SIFT runs on verify images
-  only). One image may verify several objects (the executive verifies a group with one pan):
-  an object costs no dwell after the previous one when their viewpoint sets share a cell
-  from which both fit in the camera's field of view (pairwise, so a chain of such pairs pays
-  one image: looser than one image per camera view, still a bound). ``shared_images=False``
-  charges one image per object, as the planner's own eq. (1) does (tighter, not a strict
-  bound when one image shows several objects).
+  ``scenario.planner.t_verify_s`` per head pan of a ``verify``), or the capture dwell
+  ``robot.capture_s`` if shorter where perception matches every image taken standing still
+  (``verify_still_images``: an observation's capture verifies too). One image may verify
+  several objects (the executive verifies a group with one pan): an object costs no dwell
+  after the previous one when their viewpoint sets share a cell from which both fit in the
+  camera's field of view (pairwise, so a chain of such pairs pays one image: looser than one
+  image per camera view, still a bound). ``shared_images=False`` charges one image per
+  object, as the planner's own eq. (1) does (tighter, not a strict bound when one image
+  shows several objects).
 - Tour: start -> subset -> goal; legs are minimum set-to-set times (one multi-source
   Dijkstra per object), so any real mission's verified set costs at least this tour.
 
@@ -93,8 +95,12 @@ def robot_clearance_m(scenario: Scenario) -> float:
 
 
 def dwell_s(scenario: Scenario) -> float:
-    """Minimum time of one verification image: the backend's verify dwell per pan."""
-    return float(scenario.planner.t_verify_s)
+    """Minimum time of one verification image: the backend's verify dwell per pan, or its
+    capture dwell if shorter and perception matches still images (module docstring)."""
+    dwell = float(scenario.planner.t_verify_s)
+    if scenario.planner.verify_still_images:
+        dwell = min(dwell, float(scenario.robot.capture_s))
+    return dwell
 
 
 def travel_field(scenario: Scenario) -> TravelTimeField:

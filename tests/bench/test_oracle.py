@@ -22,6 +22,7 @@ from services.bench.oracle import (
     viewpoint_cells,
 )
 from services.planner.core import make_loss
+from sim.random_room import generate_room
 from sim.scenario import Scenario, load_scenario, parse_scenario
 
 CLASSES = {
@@ -204,7 +205,10 @@ def test_deterministic():
 
 def test_lower_bound_constants_follow_the_simulator():
     s = load_scenario("paper_fig10")
-    assert dwell_s(s) == s.planner.t_verify_s
+    assert not s.planner.verify_still_images and dwell_s(s) == s.planner.t_verify_s
+    g = generate_room(1000)  # matches still images: a capture verifies as well
+    assert g.planner.verify_still_images and g.robot.capture_s < g.planner.t_verify_s
+    assert dwell_s(g) == g.robot.capture_s
     from sim.robot import SimRobot
     from sim.world import World
 
