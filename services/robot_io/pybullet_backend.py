@@ -96,6 +96,7 @@ class PyBulletBackend(Backend):
         self._next_scan_s = 0.0
         self._next_image_s = 0.0
         self._last_t_s = -1.0
+        self._last_scan_t_s = -1.0
 
     @classmethod
     def from_scenario(cls, name_or_path: str, seed: int | None = None, *,
@@ -164,6 +165,7 @@ class PyBulletBackend(Backend):
         if capture or t >= self._next_scan_s - 1e-9:
             yield self._scan(pose_ev.stamp_ns)
             self._next_scan_s = t + self._scan_period_s
+            self._last_scan_t_s = t
         walking_image = state.moving and self._image_period_s and t >= self._next_image_s - 1e-9
         if capture or walking_image:
             yield self._image(pose_ev.stamp_ns)
@@ -182,11 +184,18 @@ class PyBulletBackend(Backend):
     ) -> Iterator[SensorEvent]:
         yield from self._run(self.robot.wait(duration_s), interrupted)
         state = self.robot.state()
-        pose_ev = self._pose_event(state)
-        yield pose_ev
-        if not image_only:
-            yield self._scan(pose_ev.stamp_ns)
-        yield self._image(pose_ev.stamp_ns)
+        stamp_ns = seconds_to_ns(state.t_s)
+        if state.t_s != self._last_t_s:  # the dwell's last step already sent this pose
+            self._last_t_s = state.t_s
+            yield self._pose_event(state)
+        # one scan per instant: the LRF's own scan of the dwell's last step is the capture's
+        # (a second one of the same stamp made the mapper publish two different maps that
+        # both claimed every scan up to it, and the planner used either)
+        if not image_only and state.t_s != self._last_scan_t_s:
+            yield self._scan(stamp_ns)
+            self._next_scan_s = state.t_s + self._scan_period_s
+            self._last_scan_t_s = state.t_s
+        yield self._image(stamp_ns)
 
     # -- Backend -----------------------------------------------------------------------
     def advance(self, duration_s: float) -> Iterator[SensorEvent]:
