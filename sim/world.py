@@ -293,6 +293,9 @@ class World:
         except Exception:
             self.close()
             raise
+        # PyBullet holds every texture in memory once loaded: remove the files now, so a
+        # process killed later (kill -9, a bench run's timeout) leaves nothing in /tmp
+        shutil.rmtree(self._tmpdir, ignore_errors=True)
 
     # -- lifecycle ------------------------------------------------------------------------
 

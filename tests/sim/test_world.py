@@ -174,3 +174,22 @@ def test_closet_hidden_from_start_and_object_viewpoints(fig10_world, fig10):
     assert _visible_closet_points(world, [(6.45, 4.9)]) > 1000
     area = abs(geo.polygon_area_m2(CLOSET))
     assert area == pytest.approx(4.0, abs=0.01)
+
+
+def test_texture_files_are_gone_once_built_and_objects_stay_textured(fig10):
+    """PyBullet keeps loaded textures in memory, so a World leaves no files behind even if
+    its process is killed before close(); the objects still render with their photos."""
+    with World(fig10) as w:
+        assert not w._tmpdir.exists()
+        obj = w.objects[0]
+        cx, cy, cz = obj.center_m
+        view = p.computeViewMatrix([cx + 0.8, cy + 0.3, cz + 0.5], [cx, cy, cz], [0, 0, 1],
+                                   physicsClientId=w.client)
+        proj = p.computeProjectionMatrixFOV(60, 1.0, 0.05, 10.0, physicsClientId=w.client)
+        _, _, rgba, _, seg = p.getCameraImage(128, 128, view, proj,
+                                             renderer=p.ER_TINY_RENDERER,
+                                             physicsClientId=w.client)
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(128, 128, 4)[:, :, :3]
+        on_obj = np.asarray(seg).reshape(128, 128) == obj.body_id
+        assert on_obj.sum() > 500
+        assert rgb[on_obj].astype(float).std(axis=0).max() > 20.0  # a photo, not a flat box
