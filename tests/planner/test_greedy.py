@@ -11,8 +11,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import tempfile
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -54,22 +52,25 @@ def closet_unknown(grid_msg):  # noqa: F811
     return msg
 
 
-def _timed_scenario() -> str:
+TIMED_SCENARIO: list[str] = []  # the file timed_scenario writes, for greedy()
+
+
+@pytest.fixture(scope="module", autouse=True)
+def timed_scenario(tmp_path_factory: pytest.TempPathFactory) -> str:
     """paper_fig10 with the timing these tests' numbers were worked out for (a 6 s
-    verification dwell, 0.5 s per observation image), whatever paper_fig10 is tuned to."""
+    verification dwell, 0.5 s per observation image), whatever paper_fig10 is tuned to;
+    written under pytest's temporary directory, which pytest prunes."""
     sc = load_scenario("paper_fig10")
     sc = sc.with_mission(
         planner=dataclasses.replace(sc.planner, core={**sc.planner.core, "t_verify_s": 6.0}),
         robot=dataclasses.replace(sc.robot, capture_s=0.5))
-    path = Path(tempfile.mkdtemp(prefix="greedy_")) / "fig10_timed.toml"
-    return str(write_scenario(sc, path))
-
-
-TIMED_SCENARIO = _timed_scenario()
+    path = str(write_scenario(sc, tmp_path_factory.mktemp("greedy") / "fig10_timed.toml"))
+    TIMED_SCENARIO[:] = [path]
+    return path
 
 
 def greedy(*flags: str) -> GreedyExecutive:
-    ex = build_handler(["--scenario", TIMED_SCENARIO, "--planner", "greedy", *flags])
+    ex = build_handler(["--scenario", TIMED_SCENARIO[0], "--planner", "greedy", *flags])
     assert isinstance(ex, GreedyExecutive)
     return ex
 
