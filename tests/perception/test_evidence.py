@@ -54,3 +54,47 @@ def test_two_tracks_of_one_object_merged_keep_both_tracks_evidence():
     (t,) = tr.tracks
     assert t.p_target == pytest.approx(combine_evidence(0.2, 0.25, 0.5))
     assert t.p_target < 0.2
+
+
+def _core_with_track(box):
+    from services.perception.core.pipeline import PerceptionCore
+    from sim.textures import face_textures
+
+    core = PerceptionCore({"A": face_textures("A")}, SIZES_M)
+    (t,) = core.tracker.update([_det(box)], 0.0)
+    return core, t
+
+
+def _scores(best: int, face: int = 1):
+    from services.perception.core.verification import SurfaceScores
+
+    inliers = np.zeros(6, dtype=int)
+    inliers[face] = best
+    return SurfaceScores("A", inliers, False, face, None)
+
+
+def test_a_rejected_candidate_is_a_candidate_again_when_later_scores_raise_it():
+    """A box on the floor: two empty views from 3.5 m make P(real) fall below
+    reject_p_target (rejected); a view from 2 m with 10 inliers on the face towards the
+    camera (below the verification threshold) raises it again, so the track is a candidate
+    again and the planner can still verify it; empty views then reject it once more."""
+    from services.perception.core.camera import CameraPose, Intrinsics
+    from services.perception.core.tracker import CANDIDATE, REJECTED
+
+    box = np.array([3.0, 2.0, 0.2])
+    core, t = _core_with_track(box)
+    intr = Intrinsics(554.3, 554.3, 319.5, 239.5, 640, 480)
+    states, ps = [], []
+    for d, best in ((3.5, 0), (3.5, 0), (2.0, 10), (3.5, 0), (3.5, 0), (3.5, 0)):
+        cam = np.array([box[0] - d, box[1], 1.4])
+        pose = CameraPose.from_yaw_pitch(cam, 0.0, math.atan2(1.4 - box[2], d))
+        core._apply_scores(t, _scores(best), intr, pose)
+        states.append(t.state)
+        ps.append(t.p_target)
+    reject = core.cfg.reject_p_target
+    assert states[:2] == [CANDIDATE, REJECTED] and ps[1] < reject, ps
+    assert states[2] == CANDIDATE and ps[2] > 0.5, ps  # raised by the 10-inlier view
+    assert all(st == (REJECTED if p < reject else CANDIDATE)
+               for st, p in zip(states[1:], ps[1:], strict=True))
+    assert states[-1] == REJECTED, ps  # empty views again: rejected again
+    assert core.counts["unrejected"] == 1 and core.counts["rejected"] == 2

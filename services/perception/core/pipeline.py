@@ -202,12 +202,24 @@ class PerceptionCore:
         if tr.state != VERIFIED:
             tr.p_target = update_p_target(tr.p_target, tr.belief, ll, ll_noise,
                                           self.cfg.orientation)
-            if (tr.p_target < self.cfg.reject_p_target
-                    and len(tr.inliers_history) >= self.cfg.reject_min_attempts):
-                if tr.state != REJECTED:
-                    log.info("candidate %s rejected (P(real)=%.3g)", tr.id, tr.p_target)
-                tr.state = REJECTED
+            self._update_rejection(tr)
         tr.belief = update_belief(tr.belief, ll, self.cfg.orientation)
+
+    def _update_rejection(self, tr: Track) -> None:
+        """Rejected while P(real) stays below ``reject_p_target`` (after at least
+        ``reject_min_attempts`` attempts), a candidate again when later scores raise it: a
+        rejection is a belief, and a view that then matches the object (10 inliers after
+        two empty views of a floor box from steep angles, measured) must be able to undo
+        it, or the planner never looks at that object again."""
+        low = (tr.p_target < self.cfg.reject_p_target
+               and len(tr.inliers_history) >= self.cfg.reject_min_attempts)
+        if low and tr.state != REJECTED:
+            log.info("candidate %s rejected (P(real)=%.3g)", tr.id, tr.p_target)
+            self.counts["rejected"] += 1
+        elif not low and tr.state == REJECTED:
+            log.info("candidate %s is a candidate again (P(real)=%.3g)", tr.id, tr.p_target)
+            self.counts["unrejected"] += 1
+        tr.state = REJECTED if low else CANDIDATE
 
     # ---- state ----------------------------------------------------------------------------
     def reset(self) -> None:
