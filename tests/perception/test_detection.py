@@ -68,3 +68,49 @@ def test_tiny_blobs_ignored(colours):
     assert 9 < cfg.min_area_px
     dets, _ = detect(img, depth, INTR, CameraPose.from_yaw_pitch([0, 0, 1], 0.0), colours, {})
     assert dets == []
+
+
+def test_depth_cuts_split_layers_not_one_noisy_surface():
+    from services.perception.core.detection import _depth_cuts
+
+    rng = np.random.default_rng(0)
+    # one box face at 8 m with the stereo noise of sigma 0.005 z^2 (0.32 m): never cut
+    far = 8.0 + 0.005 * 64 * rng.standard_normal(3000)
+    assert _depth_cuts(far, 0.3, 20).size == 0
+    # a near box (1 m, 0.4 m deep) in front of a far one (2.4 m): one cut between them
+    two = np.concatenate([rng.uniform(1.0, 1.4, 5000), rng.uniform(2.35, 2.6, 800),
+                          np.full(50, np.nan)])
+    cuts = _depth_cuts(two, 0.3, 20)
+    assert cuts.size == 1 and 1.4 < cuts[0] < 2.35
+    # a few stray pixels far behind do not make a layer of their own
+    stray = np.concatenate([rng.uniform(1.0, 1.4, 5000), np.full(10, 3.5)])
+    assert _depth_cuts(stray, 0.3, 20).size == 0
+
+
+def test_a_box_seen_past_a_same_coloured_one_is_its_own_candidate():
+    """Generated room 7001: from (1.63, 3.18) facing +x, a B-coloured distractor on a
+    table (1 m away) and the B box on the floor behind it (2.4 m) touch in the image and
+    were one blob, localised at the distractor, so the box was never verified. Cut by
+    depth, each is a candidate, the box where it stands, and SIFT verifies it."""
+    from sim.random_room import generate_room
+
+    from .sim_helpers import SimRig
+
+    rig = SimRig(generate_room(7001))
+    try:
+        core = rig.new_core()
+        rgb, depth, pose = rig.frame((1.63, 3.18, 0.0), 0.0, np.random.default_rng(0))
+        res = core.process_frame(0.0, rgb, "rgb8", depth, rig.intr, pose)
+    finally:
+        rig.close()
+    b = [o for o in res.observations if o.detection.class_name == "B"]
+    box = next(o for o in rig.scenario.objects if o.id == "B2")
+    dis = next(d for d in rig.scenario.distractors if d.id == "dB3")
+    assert len(b) == 2
+    err = sorted(min(np.linalg.norm(o.detection.position_m[:2] - np.asarray(xy))
+                     for o in b) for xy in (box.position_m, dis.position_m))
+    assert err[-1] < 0.2, err
+    on_box = min(b, key=lambda o: np.linalg.norm(o.detection.position_m[:2]
+                                                  - np.asarray(box.position_m)))
+    assert on_box.detection.occluded_frac > 0.1  # partly behind the distractor
+    assert on_box.scores is not None and on_box.scores.verified

@@ -77,6 +77,63 @@ def _blob_points(labels: np.ndarray, stats: np.ndarray, idx: np.ndarray) -> tupl
     return np.concatenate(rows), np.concatenate(cols)
 
 
+def _depth_cuts(z_m: np.ndarray, gap_m: float, min_px: int) -> np.ndarray:
+    """Depths at which one colour blob is cut into layers: the midpoints of the gaps wider
+    than ``gap_m`` between its sorted valid depths that leave at least ``min_px`` pixels on
+    either side (two same-coloured boxes, one behind the other, touch in the image; the
+    depth noise of one surface never opens such a gap among that many pixels)."""
+    z = np.sort(z_m[np.isfinite(z_m)])
+    if z.size < 2 * min_px:
+        return np.zeros(0)
+    inner = z[min_px - 1:z.size - min_px + 1]  # gaps with min_px pixels on both sides
+    gaps = np.diff(inner)
+    at = np.nonzero(gaps > gap_m)[0]
+    return (inner[at] + inner[at + 1]) / 2.0
+
+
+def _split_by_depth(labels: np.ndarray, stats: np.ndarray, keep: list[int],
+                    depth_m: np.ndarray, gap_m: float, min_px: int
+                    ) -> tuple[np.ndarray, np.ndarray, list[int], int]:
+    """Labels, stats and kept components after cutting every kept component into its depth
+    layers (``_depth_cuts``), each layer into its connected pieces of at least ``min_px``
+    pixels; pixels without depth and smaller pieces of a cut component are left out (the
+    far box seen on both sides of the near one is two pieces, merged again in 3D). Also
+    returns how many components were cut."""
+    cut_any = 0
+    new_stats = [stats]
+    next_id = len(stats)
+    out_keep: list[int] = []
+    for i in keep:
+        r, col = _blob_points(labels, stats, np.array([i]))
+        z = depth_m[r, col]
+        cuts = _depth_cuts(z, gap_m, min_px)
+        if not cuts.size:
+            out_keep.append(i)
+            continue
+        if not cut_any:
+            labels = labels.copy()
+        cut_any += 1
+        layer = np.where(np.isfinite(z), np.searchsorted(cuts, z), -1)
+        labels[r, col] = 0
+        x0, y0 = int(stats[i, 0]), int(stats[i, 1])
+        local = np.zeros((int(stats[i, 3]), int(stats[i, 2])), np.uint8)
+        for k in range(len(cuts) + 1):
+            local[:] = 0
+            local[r[layer == k] - y0, col[layer == k] - x0] = 1
+            n_sub, sub, sub_stats, _ = cv2.connectedComponentsWithStats(local, connectivity=8)
+            for j in range(1, n_sub):  # the layer's pieces; stray pixels are left out
+                if sub_stats[j, cv2.CC_STAT_AREA] < min_px:
+                    continue
+                labels[y0:y0 + local.shape[0], x0:x0 + local.shape[1]][sub == j] = next_id
+                st = sub_stats[j].astype(stats.dtype)
+                st[0] += x0
+                st[1] += y0
+                new_stats.append(st[None])
+                out_keep.append(next_id)
+                next_id += 1
+    return labels, np.concatenate(new_stats), out_keep, cut_any
+
+
 def _fragment_adjacency(stats: np.ndarray, frac: float, gap_px: int) -> np.ndarray:
     """(n, n) bool: component j is a small fragment next to (bbox gap <= gap_px) a component
     i at least 1/frac times larger, or vice versa."""
@@ -159,6 +216,11 @@ def detect(
         keep = [i for i in range(1, n_lab) if stats[i, cv2.CC_STAT_AREA] >= c.colour.min_area_px]
         if not keep:
             continue
+        radius = c.merge_factor * float((max_size_m or {}).get(name, 0.4))
+        # one blob holding two boxes at different depths is two candidates
+        labels, stats, keep, n_cut = _split_by_depth(labels, stats, keep, depth_m, radius,
+                                                     c.colour.min_area_px)
+        counts["split"] += n_cut
         # localise each component, then merge same-object components in 3D
         pts, comps = [], []
         for i in keep:
@@ -172,7 +234,6 @@ def detect(
         if not comps:
             continue
         pts_a = np.array(pts)
-        radius = c.merge_factor * float((max_size_m or {}).get(name, 0.4))
         adj = np.linalg.norm(pts_a[:, None] - pts_a[None], axis=-1) < radius
         adj |= _fragment_adjacency(stats[comps], c.fragment_frac, c.fragment_gap_px)
         n_grp, grp = connected_components(csr_matrix(adj), directed=False)
