@@ -23,7 +23,7 @@ from services.mapper.core.visibility import blocking_mask, line_of_sight
 from services.perception.core.appearance import AppearanceModel
 from services.perception.core.recognition import p_recog_by_bin
 from services.planner.core import Candidate, ClassPrior, PlannerState, Region
-from services.planner.core.recognition import position_offsets_m, same_view_mask
+from services.planner.core.recognition import same_view_mask
 from services.planner.core.unlooked import UnlookedRegion, looked_mask, unlooked_regions
 
 log = logging.getLogger(__name__)
@@ -256,9 +256,7 @@ class WorldModel:
 
     def p_recog_fn(self, failed_views: dict[str, list[tuple[float, float]]] | None = None
                    ) -> Callable[[np.ndarray, np.ndarray, str], np.ndarray]:
-        """P_recog per orientation bin from perception's appearance model, averaged over the
-        candidate's position uncertainty (its covariance's cubature points,
-        ``position_offsets_m``).
+        """P_recog per orientation bin from perception's appearance model.
 
         ``failed_views``: candidate id -> robot positions it was verified from without
         success; a viewpoint that would take the same image again
@@ -266,8 +264,6 @@ class WorldModel:
         cands = self.candidates.candidates if self.candidates else []
         heights = {(round(c.position.x, 3), round(c.position.y, 3)): float(c.position.z)
                    for c in cands}
-        offsets = {(round(c.position.x, 3), round(c.position.y, 3)):
-                   position_offsets_m(c.covariance_xy) for c in cands}
         views = {(round(c.position.x, 3), round(c.position.y, 3)): failed_views[c.id]
                  for c in cands if failed_views and failed_views.get(c.id)}
 
@@ -275,13 +271,7 @@ class WorldModel:
             key = (round(float(object_xy[0]), 3), round(float(object_xy[1]), 3))
             z = heights.get(key, 0.9)
             vp, xy = np.asarray(viewpoints, float), np.asarray(object_xy, float)
-            off = offsets.get(key)
-            if off is None:
-                p = p_recog_by_bin(vp, xy, object_class, self.camera_height_m, z, self.model)
-            else:  # the object at each cubature point = the viewpoints moved the other way
-                moved = (vp.reshape(1, -1, 2) - off[:, None, :]).reshape(-1, 2)
-                p = p_recog_by_bin(moved, xy, object_class, self.camera_height_m, z,
-                                   self.model).reshape(len(off), len(vp), -1).mean(axis=0)
+            p = p_recog_by_bin(vp, xy, object_class, self.camera_height_m, z, self.model)
             if key in views:
                 p = np.where(self._same_view(vp, xy, views[key])[:, None], 0.0, p)
             return p

@@ -57,39 +57,6 @@ def same_view_mask(viewpoints_xy: np.ndarray, object_xy: np.ndarray,
     return np.any(same, axis=1)
 
 
-MIN_POSITION_SIGMA_M = 0.01  # below this a candidate's position counts as exact
-MAX_POSITION_SIGMA_M = 1.0  # a larger (or invalid) covariance is not used
-
-
-def position_offsets_m(cov_xy: np.ndarray | tuple | list) -> np.ndarray | None:
-    """(4, 2) offsets of the cubature points of a 2-D Gaussian position (covariance
-    ``cov_xy``, 2x2 or its 4 row-major entries): +-sqrt(2) sigma along each principal
-    axis, equal weights (exact for the mean of any cubic in the offset). None when the
-    covariance is not a finite symmetric positive semi-definite matrix, when its largest
-    sigma is below MIN_POSITION_SIGMA_M (nothing to average) or above
-    MAX_POSITION_SIGMA_M (not a position estimate).
-
-    Why: P_recog falls steeply where the camera's fixed tilt starts to cut the box off
-    (measured in a generated room: 0.82 at the estimated centre, 0.21 at the true one
-    0.13 m away, where the tracker's sigma was 0.10 m), so a viewpoint chosen at the
-    estimate alone is as optimistic as the estimate is wrong; the mean over these points
-    is P_recog under the tracker's own uncertainty."""
-    try:
-        c = np.asarray(cov_xy, dtype=float).reshape(2, 2)
-    except ValueError:
-        return None
-    if not np.all(np.isfinite(c)) or abs(c[0, 1] - c[1, 0]) > 1e-9 * (1 + abs(c).max()):
-        return None
-    lam, vec = np.linalg.eigh((c + c.T) / 2)
-    if lam[0] < -1e-12:
-        return None
-    sig = np.sqrt(np.clip(lam, 0.0, None))
-    if sig.max() < MIN_POSITION_SIGMA_M or sig.max() > MAX_POSITION_SIGMA_M:
-        return None
-    axes = vec * (np.sqrt(2.0) * sig)[None, :]  # columns: scaled principal axes
-    return np.array([axes[:, 0], -axes[:, 0], axes[:, 1], -axes[:, 1]])
-
-
 def uniform_belief() -> np.ndarray:
     """The 8-bin orientation belief of a candidate nothing is known about."""
     return np.full(N_BINS, 1.0 / N_BINS)
