@@ -1,13 +1,14 @@
 """Colour-histogram object candidates in one image: blobs -> bearing and map position.
 
 Per class: back-project the class's H-S histogram, threshold, open/close, connected
-components >= ``min_area_px``; same-class blobs whose 3D points lie within one object size
-are merged (a face split by white/black specks is one object), and so are small edge
-fragments next to a large blob. A blob's position is the median of its back-projected depth
-pixels (the visible surface), pushed ``push_m`` (about half the object's depth) further
-along the viewing ray, then transformed to the map frame with the camera pose. The share
-of the blob's outline that has something nearer in front (``occluded_frac``) flags
-candidates partly hidden by another object.
+components >= ``min_area_px``, each cut into its depth layers (two same-coloured boxes, one
+behind the other, touch in the image: ``_depth_cuts``); same-class blobs whose 3D points
+lie within one object size are merged (a face split by white/black specks is one object),
+and so are small edge fragments next to a large blob. A blob's position is the median of
+its back-projected depth pixels (the visible surface), pushed ``push_m`` (about half the
+object's depth) further along the viewing ray, then transformed to the map frame with the
+camera pose. The share of the blob's outline that has something nearer in front
+(``occluded_frac``) flags candidates partly hidden by another object.
 """
 
 from __future__ import annotations
