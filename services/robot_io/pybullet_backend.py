@@ -138,6 +138,10 @@ class PyBulletBackend(Backend):
         )
 
     def _scan(self, stamp_ns: int) -> ScanEvent:
+        """The LRF's scan now; the next one is due a scan period later."""
+        t = self.robot.state().t_s
+        self._next_scan_s = t + self._scan_period_s
+        self._last_scan_t_s = t
         lrf = self.robot.lrf
         return ScanEvent(
             stamp_ns,
@@ -164,8 +168,6 @@ class PyBulletBackend(Backend):
         yield pose_ev
         if capture or t >= self._next_scan_s - 1e-9:
             yield self._scan(pose_ev.stamp_ns)
-            self._next_scan_s = t + self._scan_period_s
-            self._last_scan_t_s = t
         walking_image = state.moving and self._image_period_s and t >= self._next_image_s - 1e-9
         if capture or walking_image:
             yield self._image(pose_ev.stamp_ns)
@@ -193,8 +195,6 @@ class PyBulletBackend(Backend):
         # both claimed every scan up to it, and the planner used either)
         if not image_only and state.t_s != self._last_scan_t_s:
             yield self._scan(stamp_ns)
-            self._next_scan_s = state.t_s + self._scan_period_s
-            self._last_scan_t_s = state.t_s
         yield self._image(stamp_ns)
 
     # -- Backend -----------------------------------------------------------------------
