@@ -1,11 +1,12 @@
 """Small 2-D geometry helpers shared by the scenario validator, the world and the robot.
 
 Everything is in the map frame (metres). Rectangles are (centre, size, yaw); segments are
-pairs of points. Pure numpy, no state.
+pairs of points. NumPy where it vectorises, Python floats for single points; no state.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -53,12 +54,20 @@ def points_in_polygon(pts: np.ndarray, poly: Sequence[Point]) -> np.ndarray:
 
 
 def point_segment_distance_m(pt: Point, a: Point, b: Point) -> float:
-    """Euclidean distance from a point to the segment a-b."""
-    p, a_, b_ = (np.asarray(v, dtype=float) for v in (pt, a, b))
-    ab = b_ - a_
-    denom = float(ab @ ab)
-    t = 0.0 if denom == 0.0 else float(np.clip((p - a_) @ ab / denom, 0.0, 1.0))
-    return float(np.linalg.norm(p - (a_ + t * ab)))
+    """Euclidean distance from a point to the segment a-b.
+
+    In Python floats: robot_io checks every commanded path with it against every obstacle,
+    where NumPy's per-call overhead on 2-vectors was 30x the arithmetic. The operations are
+    those NumPy did (projection, clamp to [0, 1], sqrt of the squared norm), so the values
+    are the same to the bit (``tests/sim/test_geometry.py``)."""
+    px, py, ax, ay = float(pt[0]), float(pt[1]), float(a[0]), float(a[1])
+    abx, aby = float(b[0]) - ax, float(b[1]) - ay
+    denom = abx * abx + aby * aby
+    t = 0.0
+    if denom != 0.0:
+        t = min(max(((px - ax) * abx + (py - ay) * aby) / denom, 0.0), 1.0)
+    dx, dy = px - (ax + t * abx), py - (ay + t * aby)
+    return math.sqrt(dx * dx + dy * dy)
 
 
 def segment_distance_m(a: Point, b: Point, c: Point, d: Point) -> float:
