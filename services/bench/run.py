@@ -176,10 +176,11 @@ def _log_tail(log: Path, n_lines: int = 3) -> str:
 
 
 def service_pid(root: int, name: str) -> int | None:
-    """The pid of ``eis service NAME`` among the descendants of ``root`` (None: not running)."""
+    """The pid of ``eis service NAME`` among the descendants of ``root`` (None: not running).
+    A service forked by ``eis up`` shows its command line as one string (``setproctitle``)."""
     for pid, _ in _descendants(root):
         try:
-            argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+            argv = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").split()
         except OSError:
             continue
         if b"service" in argv and name.encode() in argv:

@@ -25,7 +25,10 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
-from typing import TextIO
+from typing import TYPE_CHECKING, TextIO
+
+if TYPE_CHECKING:
+    from services.launch.zygote import ForkedProcess, Zygote
 
 TAIL_LINES = 20
 PARENT_ENV = "EIS_PARENT_PID"
@@ -121,7 +124,9 @@ def _group_exists(pgid: int) -> bool:
 
 
 class ServiceProcess:
-    """One child process with its log streamed line by line under a ``[name]`` prefix."""
+    """One child process with its log streamed line by line under a ``[name]`` prefix: a
+    fresh ``python -m services.cli ARGV``, or with ``zygote`` a fork of that fork server
+    (``services.launch.zygote``), which behaves the same and starts without importing."""
 
     def __init__(
         self,
@@ -132,6 +137,7 @@ class ServiceProcess:
         out: TextIO | None = None,
         on_line: Callable[[str, str], None] | None = None,
         reaper: Reaper | None = None,
+        zygote: Zygote | None = None,
     ) -> None:
         self.name = name
         self.argv = [sys.executable, "-m", "services.cli", *argv]
@@ -140,17 +146,21 @@ class ServiceProcess:
         self._on_line = on_line
         self._reaper = reaper
         self._terminated = False
-        self.proc = subprocess.Popen(
-            self.argv,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-            env={**os.environ, "PYTHONUNBUFFERED": "1", PARENT_ENV: str(os.getpid()),
-                 **(env or {})},
-            text=True,
-            bufsize=1,
-            start_new_session=True,
-        )
+        child_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
+        self.proc: subprocess.Popen[str] | ForkedProcess
+        if zygote is not None:
+            self.proc = zygote.start(list(argv), child_env, name)
+        else:
+            self.proc = subprocess.Popen(
+                self.argv,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                env={**child_env, PARENT_ENV: str(os.getpid())},
+                text=True,
+                bufsize=1,
+                start_new_session=True,
+            )
         if reaper is not None:
             reaper.watch(self.proc.pid)  # a new session: its process group id is its pid
         self._reader = threading.Thread(target=self._pump, name=f"log-{name}", daemon=True)

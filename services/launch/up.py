@@ -13,8 +13,11 @@ passwords 0600, deleted at the end) and a hub config whose access control comes 
 topic table (``services.bus.access``); each service is the hub's client under its own name,
 and ``eis up`` itself follows the mission as the operator (``eis estop on --auth
 OUT/access`` works during the run). ``--no-auth`` runs the open stack of peers instead.
-Children die with ``eis up``, kill -9 included (``services.launch.processes``). Values that
-make no sense (a negative deadline, port or seed, a zero timeout) are refused, exit 2.
+Children die with ``eis up``, kill -9 included (``services.launch.processes``). Each
+service (and each restart) is a fork of a process that has imported their modules once
+(``services.launch.zygote``); ``--no-fork`` starts each as a fresh interpreter instead.
+Values that make no sense (a negative deadline, port or seed, a zero timeout) are refused,
+exit 2.
 
 Inputs: ``/summary``, ``/planner/plan``, ``/robot/status`` (for progress). Outputs: files.
 """
@@ -46,6 +49,7 @@ from services.launch import credentials
 from services.launch.estop import ENDPOINT_FILE
 from services.launch.processes import Reaper, ServiceProcess, first_dead, stop_all, wait_until
 from services.launch.summary_files import planner_facts, write_summary_files
+from services.launch.zygote import Zygote, preload_modules
 
 log = logging.getLogger("up")
 
@@ -127,6 +131,9 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
                    help="restarts of a crashed recorder, mapper, perception or planner "
                         "(0: none)")
     p.add_argument("--quiet", action="store_true", help="do not stream the services' logs")
+    p.add_argument("--no-fork", action="store_true",
+                   help="start each service as a fresh interpreter, not as a fork of one that "
+                        "has imported their modules (services.launch.zygote): slower start")
     p.add_argument("--lrf-hz", type=POSITIVE_HZ, default=None,
                    help="simulated LRF rate override")
     p.add_argument("--camera-walking-hz", type=NON_NEGATIVE_HZ, default=None,
@@ -164,7 +171,7 @@ def service_argv(name: str, args: argparse.Namespace, out_dir: Path) -> list[str
         services = {n: service_argv(n, args, out_dir)[2:] for n in schema.SERVICES
                     if n != "recorder"}
         mission = {k: str(v) for k, v in vars(args).items()
-                   if k not in ("quiet",) and not k.startswith("_")}
+                   if k not in ("quiet", "no_fork") and not k.startswith("_")}
         return [*common, "-o", str(out_dir / "recording.mcap"),
                 "--metadata", f"eis.services={json.dumps(services)}",
                 "--metadata", f"eis.mission={json.dumps(mission)}"]
@@ -288,6 +295,7 @@ def run(args: argparse.Namespace) -> int:
     trust = Trust.make(out_dir / "access", endpoint, auth=not args.no_auth)
     out = sys.stdout if not args.quiet else open("/dev/null", "w")  # noqa: SIM115
     reaper = Reaper()
+    zygote = None if args.no_fork else Zygote(preload_modules(args.backend))
     procs = [ServiceProcess("hub", trust.hub_argv(), env=trust.env(None), out=out,
                             reaper=reaper)]
     try:
@@ -297,10 +305,11 @@ def run(args: argparse.Namespace) -> int:
         with Bus(trust.bus_config(schema.OPERATOR), "launcher") as bus:
             inbox = Inbox(bus, FOLLOWED)
             estop = bus.publisher(schema.ESTOP)  # declared now: matched when it is needed
-            start_viewer(args, trust, out, reaper, procs)
+            start_viewer(args, trust, out, reaper, procs, zygote)
             for name in schema.SERVICES:
                 procs.append(ServiceProcess(name, service_argv(name, args, out_dir),
-                                            env=trust.env(name), out=out, reaper=reaper))
+                                            env=trust.env(name), out=out, reaper=reaper,
+                                            zygote=zygote))
                 if name == "recorder" and bus.wait_for_nodes(["recorder"], 30, stop):
                     dead = first_dead(procs)
                     return _failed(procs, dead or procs[-1], "the recorder did not come up")
@@ -312,7 +321,8 @@ def run(args: argparse.Namespace) -> int:
             supervisor = Supervisor(
                 lambda name: ServiceProcess(name, service_argv(name, args, out_dir),
                                             env={**trust.env(name), RECOVER_ENV: "1"},
-                                            out=out, reaper=reaper), args.max_restarts)
+                                            out=out, reaper=reaper, zygote=zygote),
+                args.max_restarts)
             summary = _follow(procs, inbox, stop, args.timeout_s, latest, supervisor)
             if isinstance(summary, ServiceProcess):
                 why = supervisor.why(summary)
@@ -339,6 +349,8 @@ def run(args: argparse.Namespace) -> int:
         return 0
     finally:
         stop_all(procs, last=STOP_LAST)
+        if zygote is not None:
+            zygote.close()
         reaper.close()
         trust.close()
         if out is not sys.stdout:
@@ -353,7 +365,7 @@ def _write_summary_files(out_dir: Path, summary: object, grid: object | None,
 
 
 def start_viewer(args: argparse.Namespace, trust: Trust, out: TextIO, reaper: Reaper,
-                 procs: list[ServiceProcess]) -> None:
+                 procs: list[ServiceProcess], zygote: Zygote | None = None) -> None:
     """With ``--view``: start the viewer (``services.viewer.node``, identity ``viewer``,
     subscribe-only) before the services, so it sees the mission from its start."""
     if not args.view:
@@ -363,7 +375,7 @@ def start_viewer(args: argparse.Namespace, trust: Trust, out: TextIO, reaper: Re
     argv += ["--loss", args.loss] if args.loss is not None else []
     argv += ["--t-limit", str(args.t_limit)] if args.t_limit is not None else []
     procs.append(ServiceProcess(schema.VIEWER, argv, env=trust.env(schema.VIEWER), out=out,
-                                reaper=reaper))
+                                reaper=reaper, zygote=zygote))
     log.info("live view: open https://app.foxglove.dev/?ds=foxglove-websocket&ds.url="
              "ws://localhost:%d and import services/viewer/foxglove_layout.json",
              args.view_port)

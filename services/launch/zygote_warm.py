@@ -1,0 +1,8 @@
+"""Imported first by the fork server (``services.launch.zygote``): what every service does
+first, done once before the forks: the message types and their generated (de)serialisers."""
+
+from __future__ import annotations
+
+from services.bus import codec
+
+codec.typestore()

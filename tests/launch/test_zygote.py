@@ -1,0 +1,59 @@
+"""The fork server of ``eis up`` (``services.launch.zygote``): a forked service behaves as a
+fresh ``python -m services.cli ...`` would: its own process group and command line, the
+environment it was given, its output on its own pipe, its exit code (or signal)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+from services.cli import MODULES_REPORT_ENV
+from services.launch.processes import ServiceProcess, wait_until
+from services.launch.up import port_open
+from services.launch.zygote import Zygote, preload_modules
+from tests.conftest import free_tcp_port
+
+
+@pytest.fixture(scope="module")
+def zygote() -> Zygote:
+    z = Zygote(["services.launch.zygote_warm"])
+    yield z
+    z.close()
+
+
+def test_a_fork_reports_its_output_and_exit_code(zygote: Zygote) -> None:
+    lines: list[str] = []
+    proc = ServiceProcess("x", ["service"], out=open(os.devnull, "w"),  # noqa: SIM115
+                          on_line=lambda _, line: lines.append(line), zygote=zygote)
+    assert proc.stop(timeout_s=30) == 2
+    assert any("name one of" in line for line in lines), lines
+
+
+def test_a_fork_has_its_group_command_line_and_environment(zygote: Zygote, tmp_path: Path
+                                                           ) -> None:
+    port = free_tcp_port()
+    env = {**os.environ, MODULES_REPORT_ENV: str(tmp_path)}  # the launcher's own has none
+    assert MODULES_REPORT_ENV not in os.environ
+    proc = ServiceProcess("hub", ["hub", "--listen", f"tcp/127.0.0.1:{port}"],
+                          env=env, out=open(os.devnull, "w"), zygote=zygote)  # noqa: SIM115
+    try:
+        pid = proc.proc.pid
+        assert wait_until(lambda: b"services.cli hub --listen" in
+                          Path(f"/proc/{pid}/cmdline").read_bytes(), 20), \
+            Path(f"/proc/{pid}/cmdline").read_bytes()[:200]
+        assert os.getpgid(pid) == pid  # its own group: the launcher's stop reaches all of it
+        assert wait_until(lambda: port_open(port), 30), list(proc.tail)  # up and serving
+        assert proc.returncode is None
+    finally:
+        code = proc.stop(timeout_s=30)
+    assert code == 0, list(proc.tail)  # its own SIGTERM handler ended it
+    (report,) = tmp_path.glob(f"hub.{pid}.modules")  # written at exit: it had that variable
+    assert "zenoh" in report.read_text().split()
+
+
+def test_the_simulator_is_preloaded_only_for_its_backend() -> None:
+    assert "services.launch.zygote_sim" in preload_modules("pybullet")
+    ros2 = preload_modules("ros2")
+    assert not any("sim" in m.split(".")[-1] or "pybullet" in m for m in ros2), ros2
