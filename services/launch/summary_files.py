@@ -69,6 +69,21 @@ ACTION_COLOURS = {"move": "0.6", "look_around": "tab:cyan", "observe": "tab:gree
                   "verify": "tab:blue", "stop": "tab:red"}
 
 
+def preload_drawing() -> None:
+    """Import what drawing the figures needs (matplotlib's figure, Agg canvas, artists and
+    font cache: about 0.4 s of CPU), and draw one small figure, so that the summary files
+    do not wait for it after the mission. ``eis up`` runs this in a background thread of
+    low priority while the mission goes on."""
+    from matplotlib.lines import Line2D  # noqa: F401
+    from matplotlib.patches import Rectangle  # noqa: F401
+
+    fig = _figure((1.0, 1.0), 20)
+    ax = fig.add_subplot()
+    ax.plot([0.0, 1.0], [0.0, 1.0], "-")
+    ax.set_title("warm")
+    fig.canvas.draw()
+
+
 def _figure(figsize: tuple[float, float], dpi: int) -> Any:
     """A matplotlib Figure on its own Agg canvas: no pyplot (no global figure registry, no
     backend selection), so drawing is safe in a thread beside the launcher's shutdown."""

@@ -25,12 +25,15 @@ Inputs: ``/summary``, ``/planner/plan``, ``/robot/status`` (for progress). Outpu
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime as dt
 import json
 import logging
 import math
+import os
 import socket
 import sys
+import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -48,7 +51,7 @@ from services.bus.zenoh_bus import Bus, BusConfig, Inbox, Publisher
 from services.launch import credentials
 from services.launch.estop import ENDPOINT_FILE
 from services.launch.processes import Reaper, ServiceProcess, first_dead, stop_all, wait_until
-from services.launch.summary_files import planner_facts, write_summary_files
+from services.launch.summary_files import planner_facts, preload_drawing, write_summary_files
 from services.launch.zygote import Zygote, preload_modules
 
 log = logging.getLogger("up")
@@ -61,6 +64,7 @@ FOLLOWED = (schema.SUMMARY, schema.PLAN, schema.ROBOT_STATUS, schema.MAP)
 RESTARTABLE = ("recorder", "mapper", "perception", "planner", "viewer")
 MAX_RESTARTS = 3  # per service and mission
 RESTART_BACKOFF_S = 0.5  # doubled after each restart
+PRELOAD_NICE = 10  # the summary-drawing preload yields to the mission (services run at 0)
 ESTOP_MATCH_S = 1.0  # how long a failing launcher waits for robot_io's e-stop subscriber
 ESTOP_HALT_S = 0.5  # what robot_io gets to halt on the e-stop before it is stopped
 # stopped after the rest, in this order: the viewer and the recorder once every publisher has
@@ -313,6 +317,8 @@ def run(args: argparse.Namespace) -> int:
                 if name == "recorder" and bus.wait_for_nodes(["recorder"], 30, stop):
                     dead = first_dead(procs)
                     return _failed(procs, dead or procs[-1], "the recorder did not come up")
+            threading.Thread(target=_preload_drawing, name="preload-drawing", daemon=True
+                             ).start()
             log.info("stack up on %s; mission %s (%s), loss %s", endpoint,
                      mission_cli_arg(args, out_dir), args.backend, args.loss or "the mission's")
             if trust.creds is not None:
@@ -355,6 +361,19 @@ def run(args: argparse.Namespace) -> int:
         trust.close()
         if out is not sys.stdout:
             out.close()
+
+
+def _preload_drawing() -> None:
+    """The summary files' imports, ahead of the mission's end (``preload_drawing``); at a low
+    priority on Linux (this thread alone: ``setpriority`` on its thread id), so it takes the
+    CPU the mission leaves idle, not the robot's."""
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError):
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), PRELOAD_NICE)
+    try:
+        preload_drawing()
+    except Exception as exc:  # the summary files then import it themselves, and say why
+        log.debug("could not preload the drawing: %s", exc)
 
 
 def _write_summary_files(out_dir: Path, summary: object, grid: object | None,

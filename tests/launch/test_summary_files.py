@@ -78,3 +78,29 @@ def test_both_figures_are_written(tmp_path: Path) -> None:
     assert [p.name for p in written] == ["summary.json", "summary.png", "timeline.png"]
     for name in ("summary.png", "timeline.png"):
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_drawing_preload_runs_at_low_priority_in_its_own_thread() -> None:
+    """eis up imports matplotlib during the mission in a thread of its own at nice
+    PRELOAD_NICE (Linux: setpriority on the thread id), leaving the process's priority alone."""
+    import os
+    import sys
+    import threading
+
+    from services.launch import up
+
+    seen: dict[str, int] = {}
+
+    def run() -> None:
+        up._preload_drawing()
+        if sys.platform.startswith("linux"):
+            seen["thread"] = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+
+    before = os.getpriority(os.PRIO_PROCESS, 0)
+    worker = threading.Thread(target=run)
+    worker.start()
+    worker.join(60)
+    assert "matplotlib.figure" in sys.modules
+    assert os.getpriority(os.PRIO_PROCESS, 0) == before
+    if sys.platform.startswith("linux"):
+        assert seen["thread"] == min(before + up.PRELOAD_NICE, 19)
