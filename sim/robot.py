@@ -385,16 +385,17 @@ class SimRobot:
         return self.lrf.scan(self.pose if pose is None else pose, self._rng_lrf)
 
     def render_frame(self, pose: Pose2 | None = None, pan_rad: float | None = None,
-                     tilt_rad: float | None = None) -> Frame:
-        """A full camera frame (rgb, noisy depth, segmentation, camera pose)."""
+                     tilt_rad: float | None = None, segmentation: bool = True) -> Frame:
+        """A full camera frame (rgb, noisy depth, segmentation unless not asked, camera
+        pose)."""
         return self.camera.render(self.pose if pose is None else pose,
                                   self.pan_rad if pan_rad is None else pan_rad, tilt_rad,
-                                  self._rng_depth)
+                                  self._rng_depth, segmentation)
 
     def render(self, pose: Pose2 | None = None, pan_rad: float | None = None,
                tilt_rad: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """(rgb HxWx3 uint8, depth_m HxW float32) from the head camera."""
-        f = self.render_frame(pose, pan_rad, tilt_rad)
+        """(rgb HxWx3 uint8, depth_m HxW float32) from the head camera (no segmentation)."""
+        f = self.render_frame(pose, pan_rad, tilt_rad, segmentation=False)
         return f.rgb, f.depth_m
 
     def camera_info(self) -> CameraInfo:

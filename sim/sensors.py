@@ -223,8 +223,12 @@ class HeadCamera:
         return CameraPose(eye, np.stack([right, down, forward], axis=1))
 
     def render(self, robot_pose: Pose2, pan_rad: float = 0.0, tilt_rad: float | None = None,
-               rng: np.random.Generator | None = None) -> Frame:
-        """Render RGB + registered depth (noisy if rng is given) from the head camera."""
+               rng: np.random.Generator | None = None, segmentation: bool = True) -> Frame:
+        """Render RGB + registered depth (noisy if rng is given) from the head camera.
+
+        ``segmentation`` False: no segmentation mask (``Frame.segmentation`` all -1): the
+        renderer skips it and the RGB and depth are the same, a few ms less per frame (what
+        robot_io publishes has none)."""
         cam = self.pose(robot_pose, pan_rad, tilt_rad)
         ss = self.spec.supersample
         w, h = self.info.width_px * ss, self.info.height_px * ss
@@ -237,11 +241,12 @@ class HeadCamera:
             lightDirection=list(LIGHT_DIRECTION), lightAmbientCoeff=0.6,
             lightDiffuseCoeff=0.4, lightSpecularCoeff=0.0,
             renderer=p.ER_TINY_RENDERER,
+            flags=0 if segmentation else p.ER_NO_SEGMENTATION_MASK,
             physicsClientId=self.client,
         )
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3]
         buf = np.asarray(depth_buf, dtype=np.float32).reshape(h, w)
-        seg = np.asarray(seg, dtype=np.int32).reshape(h, w)
+        seg = np.asarray(seg, dtype=np.int32).reshape(h, w) if segmentation else None
         near, far = CAMERA_NEAR_M, CAMERA_FAR_M
         background = buf >= np.float32(1.0 - 1e-6)
         depth = np.float32(far * near) / (np.float32(far) - np.float32(far - near) * buf)
@@ -250,11 +255,14 @@ class HeadCamera:
             rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
             depth = depth[ss // 2 :: ss, ss // 2 :: ss]
             background = background[ss // 2 :: ss, ss // 2 :: ss]
-            seg = seg[ss // 2 :: ss, ss // 2 :: ss]
+            seg = seg[ss // 2 :: ss, ss // 2 :: ss] if seg is not None else None
         if rng is not None and self.spec.depth_noise_k > 0.0:
             depth = stereo_depth(depth, self.info.fx, self.spec.depth_noise_k, rng, near)
         depth[background] = np.inf
-        seg = np.where(seg < 0, -1, seg & ((1 << 24) - 1))
+        if seg is None:
+            seg = np.full(depth.shape, -1, dtype=np.int32)
+        else:
+            seg = np.where(seg < 0, -1, seg & ((1 << 24) - 1))
         return Frame(np.ascontiguousarray(rgb), np.ascontiguousarray(depth), seg, cam)
 
 

@@ -204,3 +204,15 @@ def test_depth_noise_model(fig10_world):
     floor_range = world.scenario.sensors.camera.height_m / math.sin(ray_down)
     z_expected = floor_range * math.cos(math.atan((v - info.cy) / info.fy))
     assert float(np.median(clean[v, 300:340])) == pytest.approx(z_expected, rel=0.01)
+
+
+def test_a_frame_without_segmentation_has_the_same_pixels(fig10_world):
+    """robot_io's frames skip the segmentation mask: RGB and (noisy) depth are unchanged."""
+    _, robot = fig10_world
+    for pose in ((2.0, 2.75, 0.0), (4.5, 3.0, 2.4), (6.0, 5.0, -2.0)):
+        with_seg = robot.camera.render(pose, 0.3, None, np.random.default_rng(5))
+        without = robot.camera.render(pose, 0.3, None, np.random.default_rng(5),
+                                      segmentation=False)
+        assert np.array_equal(with_seg.rgb, without.rgb)
+        assert np.array_equal(with_seg.depth_m, without.depth_m)
+        assert (with_seg.segmentation >= 0).any() and (without.segmentation == -1).all()
