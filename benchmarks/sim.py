@@ -29,6 +29,7 @@ import pybullet as p  # noqa: E402
 
 from sim.robot import SimRobot  # noqa: E402
 from sim.scenario import load_scenario  # noqa: E402
+from sim.sensors import LRF_RAY_THREADS  # noqa: E402
 from sim.world import FLOOR_RGBA, FLOOR_TILE_M, World  # noqa: E402
 
 WALK = [(3.5, 2.6), (6.45, 2.6), (6.45, 4.9), (5.0, 4.9), (6.45, 4.9), (6.45, 2.6), (3.5, 2.6),
@@ -44,9 +45,11 @@ def _median_ms(fn, repeats: int) -> float:
     return statistics.median(times)
 
 
-def _cast_lists_vs_arrays_ms(robot: SimRobot, client: int, repeats: int) -> tuple[float, float]:
-    """Median ms of one scan's rayTestBatch given lists (``.tolist()``) or (N, 3) arrays."""
-    from sim.sensors import SENSOR_RAY_MASK
+def _cast_lists_vs_arrays_ms(robot: SimRobot, client: int, repeats: int
+                             ) -> tuple[float, float, float, float]:
+    """Median ms of one scan's rayTestBatch given lists (``.tolist()``) or (N, 3) arrays
+    (one thread), and wall and CPU ms of the arrays on ``LRF_RAY_THREADS`` threads."""
+    from sim.sensors import LRF_RAY_THREADS, SENSOR_RAY_MASK
 
     lrf = robot.lrf
     x, y, yaw = robot.pose
@@ -55,11 +58,20 @@ def _cast_lists_vs_arrays_ms(robot: SimRobot, client: int, repeats: int) -> tupl
     starts = np.repeat(origin[None], len(a), axis=0)
     ends = origin + np.stack([np.cos(a), np.sin(a), np.zeros_like(a)], 1) * lrf.spec.range_max_m
 
-    def cast(s, e):
-        return p.rayTestBatch(s, e, collisionFilterMask=SENSOR_RAY_MASK, physicsClientId=client)
+    def cast(s, e, threads=1):
+        return p.rayTestBatch(s, e, collisionFilterMask=SENSOR_RAY_MASK, numThreads=threads,
+                              physicsClientId=client)
+
+    threaded_cpu: list[float] = []
+
+    def threaded() -> None:
+        c0 = time.process_time()
+        cast(starts, ends, LRF_RAY_THREADS)
+        threaded_cpu.append((time.process_time() - c0) * 1e3)
 
     return (_median_ms(lambda: cast(starts.tolist(), ends.tolist()), repeats),
-            _median_ms(lambda: cast(starts, ends), repeats))
+            _median_ms(lambda: cast(starts, ends), repeats),
+            _median_ms(threaded, repeats), statistics.median(threaded_cpu))
 
 
 class _BoxFloorWorld(World):
@@ -132,7 +144,8 @@ def main() -> None:
         robot.scan()
         kept_ms = _median_ms(robot.scan, args.repeats)
         robot.lrf.static_world = False
-        lists_ms, arrays_ms = _cast_lists_vs_arrays_ms(robot, world.client, args.repeats)
+        lists_ms, arrays_ms, threads_ms, threads_cpu_ms = _cast_lists_vs_arrays_ms(
+            robot, world.client, args.repeats)
         cp = robot.camera_pose()
         view = p.computeViewMatrix(cp.eye_m.tolist(), (cp.eye_m + cp.rotation[:, 2]).tolist(),
                                    (-cp.rotation[:, 1]).tolist(), physicsClientId=world.client)
@@ -175,7 +188,9 @@ def main() -> None:
           f"beams: {scan_ms:.2f} ms median of {args.repeats}; from the previous scan's pose "
           f"in a static world {kept_ms:.3f} ms ({scan_ms / kept_ms:.0f}x)")
     print(f"rayTestBatch of those beams from Python lists {lists_ms:.2f} ms, from the arrays "
-          f"Lrf passes {arrays_ms:.2f} ms ({lists_ms / arrays_ms:.2f}x)")
+          f"Lrf passes {arrays_ms:.2f} ms ({lists_ms / arrays_ms:.2f}x) on one thread; on "
+          f"LRF_RAY_THREADS = {LRF_RAY_THREADS} {threads_ms:.2f} ms wall "
+          f"({arrays_ms / threads_ms:.2f}x), {threads_cpu_ms:.2f} ms CPU")
     print(f"render {cam.width_px}x{cam.height_px} TinyRenderer: getCameraImage {raw_ms:.1f} ms, "
           f"SimRobot.render (rgb + noisy depth) {render_ms:.1f} ms")
     print(f"floor drawn first as one box {box_ms:.1f} ms per frame, last in tiles of "

@@ -55,6 +55,14 @@ def check_pose(pose: Pose2) -> Pose2:
     return x, y, yaw
 
 
+LRF_RAY_THREADS = 2
+"""Threads Bullet casts a scan's rays on. Each ray is cast alone, so the ranges are the same
+for any count (``tests/sim/test_sensors.py``). In lockstep robot_io's main thread is the
+mission's critical path and a scan is a fifth of it; on two threads a 1081-beam scan took
+1.5-1.7 ms of wall time against 2.4-2.5 ms on one, for 0.1-0.5 ms more CPU, and all of the
+machine's threads (``0``) were no faster than two (``python benchmarks/sim.py``)."""
+
+
 class Lrf:
     """A planar laser range finder (``rayTestBatch``) in a World's client.
 
@@ -86,7 +94,8 @@ class Lrf:
         starts = np.repeat(origin[None], len(a), axis=0)
         ends = origin + dirs * self.spec.range_max_m
         hits = p.rayTestBatch(  # takes (N, 3) arrays as they are: no lists to build
-            starts, ends, collisionFilterMask=SENSOR_RAY_MASK, physicsClientId=self.client,
+            starts, ends, collisionFilterMask=SENSOR_RAY_MASK, numThreads=LRF_RAY_THREADS,
+            physicsClientId=self.client,
         )
         frac = np.array([hit[2] if hit[0] >= 0 else np.inf for hit in hits])
         ranges = self._conventions(frac * self.spec.range_max_m)

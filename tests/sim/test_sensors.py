@@ -216,3 +216,16 @@ def test_a_frame_without_segmentation_has_the_same_pixels(fig10_world):
         assert np.array_equal(with_seg.rgb, without.rgb)
         assert np.array_equal(with_seg.depth_m, without.depth_m)
         assert (with_seg.segmentation >= 0).any() and (without.segmentation == -1).all()
+
+
+def test_a_scan_cast_on_several_threads_has_the_same_ranges(fig10_world, monkeypatch):
+    """Bullet casts each ray alone: LRF_RAY_THREADS changes the speed, not one range."""
+    import sim.sensors as sensors
+
+    _, robot = fig10_world
+    poses = [(1.0 + 0.37 * k, 1.2 + 0.29 * k, -3.0 + 0.6 * k) for k in range(10)]
+    threaded = [robot.lrf.true_ranges(q) for q in poses]
+    monkeypatch.setattr(sensors, "LRF_RAY_THREADS", 1)
+    single = [robot.lrf.true_ranges(q) for q in poses]
+    assert sensors.LRF_RAY_THREADS == 1 and all(
+        np.array_equal(a, b) for a, b in zip(threaded, single, strict=True))
