@@ -1,13 +1,15 @@
 """Child processes of the launcher: start, stream prefixed logs, keep a tail, stop cleanly.
 
-Each service runs as ``python -m services.cli ...`` in its own process group, so a stop
+Each service runs as ``python -m services.cli ...`` (or as a fork of the launcher's fork
+server that behaves as one, ``services.launch.zygote``) in its own process group, so a stop
 reaches it (and anything it started) even if the launcher is interrupted. Children die with
 the launcher, kill -9 included, twice over:
 
 - each child asks the kernel for SIGTERM when its parent dies (Linux ``PR_SET_PDEATHSIG``,
   set by ``services.cli`` at start from ``EIS_PARENT_PID``: after exec, so not in a
   ``preexec_fn``, which is unsafe in a process with threads); the parent is the *thread*
-  that started the child, so start children from the main thread;
+  that started the child, so start children from the main thread (a fork's parent is the
+  fork server, which exits when the launcher does);
 - a :class:`Reaper` (``python -m services.launch.processes``, its own session) holds a pipe
   from the launcher; when the pipe closes without a goodbye it SIGTERMs every process group
   it was told of, and SIGKILLs those still there after ``REAPER_GRACE_S``.
