@@ -26,6 +26,7 @@ from services.planner.core.search import (
     CALL_WORK,
     DEFAULT_MAX_WORK,
     SearchBudget,
+    early_value_order,
     fractional_bound,
     knapsack_bound,
 )
@@ -239,3 +240,40 @@ def test_anytime_empty_problem_is_certified():
     prob = _grid_problem(0, 1, loss_l3(100.0))
     res = anytime(prob, np.random.default_rng(0))
     assert res.sequence == [] and res.exact and res.meta["stop"] == "certified"
+
+
+def _mirror_problem(nudge_ulps: int) -> OrderProblem:
+    """Home and three groups on the corners of a square, start = goal and symmetric travel:
+    the tour 0-1-2 and its mirror image 2-1-0 take the same time. ``nudge_ulps`` moves the
+    edge 0 -> 1 (not 1 -> 0) by that many units in the last place, as a CPU with other SIMD
+    kernels (numpy's AVX-512 paths) does."""
+    pts = np.array([[1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    home = np.array([[0.0, 0.0]])
+    between = dist_s(pts, pts)
+    between[0, 1] += nudge_ulps * math.ulp(between[0, 1])
+    start = dist_s(home, pts)[0]
+    return OrderProblem(np.array([110.0, 50.0, 950.0]), np.array([8.0, 3.0, 27.0]), start,
+                        start.copy(), between, 0.0, 0.0, loss_l1())
+
+
+@pytest.mark.parametrize("nudge_ulps", [-2, 0, 2])
+def test_tied_mirror_routes_are_broken_by_the_sequence_not_the_last_bits(nudge_ulps):
+    """Equal U and time up to rounding: the lexicographically smallest sequence (order's
+    tie-break) on every CPU, from the DP and the exhaustive search alike."""
+    prob = _mirror_problem(nudge_ulps)
+    dp, ref = exact_dp(prob), brute_force(prob)
+    assert prob.route_time(dp.sequence[::-1]) == pytest.approx(dp.time_s, rel=1e-12)
+    assert dp.sequence == ref.sequence == min(dp.sequence, dp.sequence[::-1])
+
+
+@pytest.mark.parametrize("nudge_ulps", [-2, 0, 2])
+def test_tied_mirror_routes_collect_their_value_early_on_every_cpu(nudge_ulps):
+    """Without a deadline a route and its mirror image have the same U and time: the plan
+    takes the one that reaches the big value first (early_value_order), whichever of the
+    two the last bits favour."""
+    prob = _mirror_problem(nudge_ulps)
+    dp = exact_dp(prob)
+    out = early_value_order(prob, dp)
+    assert set(out.sequence) == set(dp.sequence) and len(out.sequence) == 3
+    assert out.time_s == pytest.approx(dp.time_s, rel=1e-12) and out.utility == dp.utility
+    assert out.sequence == [2, 1, 0]  # the 950 first, not last as in the mirror image

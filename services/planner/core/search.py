@@ -5,7 +5,10 @@ on the set of groups and L is monotone non-decreasing, so for a fixed set the be
 the one of minimum total time. The DP therefore keeps, for every (subset, last group), the
 minimum time of a route from the start covering the subset and ending at that group; adding
 the return to the goal gives the minimum time per subset, and the best plan is the best
-subset under U. O(2^N N^2) time, 2^N N memory: N <= 18.
+subset under U. O(2^N N^2) time, 2^N N memory: N <= 18. Ties within rounding (order's
+tie-break) are settled on the sequence, never on the last bits of a sum, which differ
+between CPUs: every tied route of the tied subsets is rebuilt from the table
+(``_tied_routes``) and the lexicographically smallest wins.
 
 Anytime (any N): greedy insertion by U gained per second, best-improvement local search
 (insert, remove, swap in/out in place or onto the best other edge; then, where those are
@@ -91,7 +94,8 @@ def brute_force(problem: OrderProblem) -> SearchResult:
             near = np.flatnonzero(u >= top - 1e-9 * max(1.0, abs(top)))
         else:
             near = np.arange(u.size)
-        i = int(near[np.argmin(t[near])])  # first minimum: lexicographically smallest
+        near = near[t[near] <= _tie_ceiling(float(np.min(t[near])))]
+        i = int(near[0])  # permutations come in lexicographic order
         cand = tuple(int(g) for g in perms[i])
         if is_better(float(u[i]), float(t[i]), cand, best_u, best_t, best_seq):
             best_seq, best_t, best_u = cand, float(t[i]), float(u[i])
@@ -107,7 +111,6 @@ def exact_dp(problem: OrderProblem) -> SearchResult:
         raise ValueError(f"exact_dp: {n} groups > {MAX_DP_GROUPS}; use anytime")
     size = 1 << n
     best = np.full((size, n), np.inf)
-    parent = np.full((size, n), -1, dtype=np.int16)
     bits = 1 << np.arange(n)
     best[bits, np.arange(n)] = problem.t_from_start_s + problem.t_obs_s
     masks = np.arange(size)
@@ -121,9 +124,7 @@ def exact_dp(problem: OrderProblem) -> SearchResult:
             sel = layer[(layer >> h) & 1 == 1]
             prev = sel ^ (1 << h)
             cand = best[prev] + between[:, h][None, :]
-            arg = np.argmin(cand, axis=1)
-            best[sel, h] = cand[np.arange(sel.size), arg] + problem.t_obs_s[h]
-            parent[sel, h] = arg
+            best[sel, h] = np.min(cand, axis=1) + problem.t_obs_s[h]
     total = best + problem.t_to_goal_s[None, :]
     last = np.argmin(total, axis=1)
     t_set = total[masks, last]
@@ -141,22 +142,52 @@ def exact_dp(problem: OrderProblem) -> SearchResult:
     else:
         near = np.arange(size)
     t_near = t_set[near]
-    tmin = float(np.min(t_near))
-    near = near[t_near <= tmin + 1e-9 * max(1.0, abs(tmin))]
+    ceiling = _tie_ceiling(float(np.min(t_near)))
+    near = near[t_near <= ceiling]
     near = near[pop[near] == pop[near].min()]
-    seqs = [_reconstruct(int(m), int(last[m]), parent) for m in near]
-    seq = min(seqs, key=lambda s: (problem.route_time(s), tuple(s)))
+    if near[0] == 0:  # the empty plan (going home now) is the best
+        return _result(problem, [], "exact_dp", True)
+    tol = ceiling - float(np.min(t_near))
+    seqs = [s for m in near for h in np.flatnonzero(total[m] <= ceiling)
+            for s in _tied_routes(int(m), int(h), best, between, problem.t_obs_s, tol)]
+    times = [problem.route_time(s) for s in seqs]
+    ceiling = _tie_ceiling(min(times))
+    seq = min(s for s, t in zip(seqs, times, strict=True) if t <= ceiling)
     return _result(problem, seq, "exact_dp", True)
 
 
-def _reconstruct(mask: int, last: int, parent: np.ndarray) -> list[int]:
-    seq = []
-    while mask:
-        seq.append(last)
-        p = int(parent[mask, last])
-        mask ^= 1 << last
-        last = p
-    return seq[::-1]
+TIED_ROUTES_CAP = 64  # routes of one (subset, last group) enumerated as ties, at most
+
+
+def _tie_ceiling(t_min_s: float) -> float:
+    """Times up to this are ties of ``t_min_s`` (``order.is_better``'s 1e-9 relative)."""
+    return t_min_s + 1e-9 * max(1.0, abs(t_min_s))
+
+
+def _tied_routes(mask: int, last: int, best: np.ndarray, between: np.ndarray,
+                 t_obs_s: np.ndarray, tol_s: float) -> list[list[int]]:
+    """Every minimum-time route over ``mask`` ending at ``last``, up to ``tol_s``.
+
+    A route and its mirror image, or two groups at one spot, take times that differ only
+    in the last bits, and those bits differ between CPUs (numpy's SIMD kernels); the DP's
+    argmin alone would let them choose the plan. All of the tied routes are returned
+    (at most ``TIED_ROUTES_CAP``) for the caller's tie-break on the sequence itself."""
+    out: list[list[int]] = []
+
+    def walk(m: int, h: int, suffix: list[int]) -> None:
+        if len(out) >= TIED_ROUTES_CAP:
+            return
+        prev = m ^ (1 << h)
+        if prev == 0:
+            out.append([h, *suffix])
+            return
+        arrive = best[prev] + between[:, h] + t_obs_s[h]
+        for p in np.flatnonzero(arrive <= best[m, h] + tol_s):
+            if (prev >> int(p)) & 1:
+                walk(prev, int(p), [h, *suffix])
+
+    walk(mask, last, [])
+    return out
 
 
 CERTIFY_REL_TOL = 1e-9  # ub - U <= this * max(1, |ub|) certifies U optimal (as u_close)
@@ -653,7 +684,7 @@ def solve_order(problem: OrderProblem, method: str = "auto",
 
 def early_value_order(problem: OrderProblem, res: SearchResult,
                       keep_slack_fraction: float = KEEP_SLACK_FRACTION) -> SearchResult:
-    """Under a deadline, the order of the chosen groups that collects their value earliest.
+    """The order of the chosen groups that collects their value earliest, at the same U.
 
     For a fixed set of groups U is the same for every order whose end stays before t_limit
     (the loss is 0 there, soft or hard), so the minimum-time order is only one of many
@@ -663,35 +694,39 @@ def early_value_order(problem: OrderProblem, res: SearchResult,
     guard drops the groups planned last. So among the orders of the chosen set that still
     end before t_limit (keeping ``keep_slack_fraction`` of the minimum-time order's slack;
     default none: U is what the plan promises), this one minimises the value-weighted
-    completion time sum_g V_g t_end(g) (ties: shorter, then lexicographically smaller). No
-    deadline, no slack, one group, or more than ``EARLY_VALUE_MAX_GROUPS``: ``res``
-    unchanged."""
+    completion time sum_g V_g t_end(g) (ties within rounding: shorter, then
+    lexicographically smaller). Without a deadline, or without slack, only the orders that
+    tie the minimum time (so U) are candidates: a route and its mirror image, which every
+    plan made at home has (start = goal), are told apart by when they collect their value,
+    not by the last bits of their sums. One group, or more than ``EARLY_VALUE_MAX_GROUPS``:
+    ``res`` unchanged."""
     seq = list(res.sequence)
+    if not (2 <= len(seq) <= EARLY_VALUE_MAX_GROUPS) or not math.isfinite(res.utility):
+        return res
     loss = problem.loss
-    if loss.kind not in ("soft", "hard") or not (2 <= len(seq) <= EARLY_VALUE_MAX_GROUPS) \
-            or not math.isfinite(res.utility):
-        return res
-    slack_s = loss.t_limit_s - problem.elapsed_s - res.time_s
-    if not slack_s > 0.0:
-        return res
-    cap_s = res.time_s + (1.0 - keep_slack_fraction) * slack_s
-    perms = np.array(list(itertools.permutations(seq)), dtype=np.int64)
+    slack_s = loss.t_limit_s - problem.elapsed_s - res.time_s \
+        if loss.kind in ("soft", "hard") else 0.0
+    perms = np.array(list(itertools.permutations(sorted(seq))), dtype=np.int64)  # lex order
     t = problem.t_from_start_s[perms[:, 0]] + problem.t_obs_s[perms[:, 0]]
     weighted = problem.values[perms[:, 0]] * t
     for j in range(1, len(seq)):
         t = t + problem.t_between_s[perms[:, j - 1], perms[:, j]] + problem.t_obs_s[perms[:, j]]
         weighted = weighted + problem.values[perms[:, j]] * t
     total = t + problem.t_to_goal_s[perms[:, -1]]
-    ok = np.isfinite(total) & (total < cap_s)
+    if slack_s > 0.0:
+        ok = np.isfinite(total) & (total < res.time_s + (1.0 - keep_slack_fraction) * slack_s)
+    else:
+        ok = np.isfinite(total) & (total <= _tie_ceiling(res.time_s))
     if not np.any(ok):
         return res
     idx = np.flatnonzero(ok)
-    order = np.lexsort((total[idx], weighted[idx]))
-    best = [int(g) for g in perms[idx[order[0]]]]
+    idx = idx[weighted[idx] <= _tie_ceiling(float(np.min(weighted[idx])))]
+    idx = idx[total[idx] <= _tie_ceiling(float(np.min(total[idx])))]
+    best = [int(g) for g in perms[idx[0]]]  # ties within rounding: the first in lex order
     if best == seq:
         return res
     out = _result(problem, best, res.method, res.exact, res.upper_bound, **res.meta)
-    if not u_close(out.utility, res.utility):  # the loss is 0 for both: cannot happen
+    if not u_close(out.utility, res.utility):  # same set, same time or no loss: cannot be
         return res
     out.meta["reordered_from"] = seq
     return out

@@ -63,8 +63,9 @@ class PlannerParams:
     only the objects not found yet (``PlannerState.found_by_class``); False = the paper's
     n̄_j per room whatever has been found (kept for the paper's own room, Table III).
     early_value_order: under a deadline, the chosen groups in the order that collects value
-    earliest among those that still end before t_limit (``search.early_value_order``);
-    False = the minimum-time order.
+    earliest among those that still end before t_limit; otherwise among the orders that tie
+    the minimum time (``search.early_value_order``); False = the minimum-time order, ties
+    on the sequence.
     replan_s: time every group costs beyond its observation: the planning cycle that follows
     it (the executive plans again after every group; in lockstep that cycle is charged to
     the clock, live it is the planner's own run time).
