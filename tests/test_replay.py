@@ -7,6 +7,7 @@ is a clear error.
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -17,9 +18,14 @@ ROOT = Path(__file__).resolve().parents[1]
 GOLDEN = sorted((ROOT / "recordings").glob("paper_fig10_*.mcap"))
 
 
-def replay(*args: str) -> subprocess.CompletedProcess:
+# numpy's AVX-512 kernels switched off: another CPU's last bits (recordings/README.md)
+WITHOUT_AVX512 = {"NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR"}
+
+
+def replay(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "services.cli", "replay", *args],
-                          capture_output=True, text=True, timeout=300, cwd=ROOT)
+                          capture_output=True, text=True, timeout=300, cwd=ROOT,
+                          env={**os.environ, **(env or {})})
 
 
 def test_golden_recordings_exist() -> None:
@@ -35,6 +41,15 @@ def test_replay_reproduces_the_recording(recording: Path, service: str) -> None:
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]
     assert ": OK in" in out.stdout
     assert "messages compared" in out.stdout
+
+
+@pytest.mark.parametrize("recording", GOLDEN, ids=[p.stem for p in GOLDEN])
+def test_planner_replay_does_not_hinge_on_the_cpus_simd_kernels(recording: Path) -> None:
+    """The planner's decisions are the same with numpy's AVX-512 kernels off (on a CPU
+    without them this is the plain check again): ties are not settled by rounding."""
+    out = replay(str(recording), "--service", "planner", "--check", env=WITHOUT_AVX512)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]
+    assert ": OK in" in out.stdout
 
 
 def test_changed_planner_parameter_shows_as_a_diff() -> None:
