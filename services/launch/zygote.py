@@ -24,6 +24,7 @@ import multiprocessing
 import multiprocessing.connection
 import multiprocessing.forkserver
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -81,8 +82,17 @@ class Zygote:
 
     def close(self) -> None:
         """Stop the server and wait for it (its children must have been stopped): its CPU
-        time, and that of the services it reaped, then counts as the launcher's children's."""
-        stop = getattr(multiprocessing.forkserver._forkserver, "_stop", None)
+        time, and that of the services it reaped, then counts as the launcher's children's.
+
+        The server is killed rather than asked to exit: it holds nothing to save, and its
+        normal exit tears down every module it preloaded (NumPy, SciPy, OpenCV, PyBullet,
+        matplotlib), 0.2-0.25 s of the launcher's shutdown (measured) for nothing."""
+        server = multiprocessing.forkserver._forkserver
+        pid = getattr(server, "_forkserver_pid", None)
+        if pid is not None:  # our unreaped child: the pid cannot have been reused
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+        stop = getattr(server, "_stop", None)
         if stop is not None:  # CPython's own (3.8+); without it the server exits with us
             stop()
 

@@ -4,6 +4,7 @@ environment it was given, its output on its own pipe, its exit code (or signal).
 
 from __future__ import annotations
 
+import multiprocessing.forkserver
 import os
 from pathlib import Path
 
@@ -57,3 +58,17 @@ def test_the_simulator_is_preloaded_only_for_its_backend() -> None:
     assert "services.launch.zygote_sim" in preload_modules("pybullet")
     ros2 = preload_modules("ros2")
     assert not any("sim" in m.split(".")[-1] or "pybullet" in m for m in ros2), ros2
+
+
+def test_closing_the_server_ends_it_and_the_next_fork_gets_a_new_one(zygote: Zygote) -> None:
+    server = multiprocessing.forkserver._forkserver
+    first = ServiceProcess("x", ["service"], out=open(os.devnull, "w"),  # noqa: SIM115
+                           zygote=zygote)
+    assert first.stop(timeout_s=30) == 2
+    pid = server._forkserver_pid
+    zygote.close()  # killed, then reaped by us: no process, no zombie
+    assert server._forkserver_pid is None and not Path(f"/proc/{pid}").exists()
+    again = ServiceProcess("x", ["service"], out=open(os.devnull, "w"),  # noqa: SIM115
+                           zygote=zygote)
+    assert again.stop(timeout_s=30) == 2
+    assert server._forkserver_pid not in (None, pid)
