@@ -695,11 +695,12 @@ def early_value_order(problem: OrderProblem, res: SearchResult,
     end before t_limit (keeping ``keep_slack_fraction`` of the minimum-time order's slack;
     default none: U is what the plan promises), this one minimises the value-weighted
     completion time sum_g V_g t_end(g) (ties within rounding: shorter, then
-    lexicographically smaller). Without a deadline, or without slack, only the orders that
-    tie the minimum time (so U) are candidates: a route and its mirror image, which every
-    plan made at home has (start = goal), are told apart by when they collect their value,
-    not by the last bits of their sums. One group, or more than ``EARLY_VALUE_MAX_GROUPS``:
-    ``res`` unchanged."""
+    lexicographically smaller). Without a deadline, or without slack, the candidates are
+    the orders that take no longer than ``res`` (up to rounding; one that changes U is not
+    taken): for the exact DP's minimum-time order, its ties, such as the mirror image that
+    every plan made at home has (start = goal), told apart by when they collect their value
+    and not by the last bits of their sums. One group, or more than
+    ``EARLY_VALUE_MAX_GROUPS``: ``res`` unchanged."""
     seq = list(res.sequence)
     if not (2 <= len(seq) <= EARLY_VALUE_MAX_GROUPS) or not math.isfinite(res.utility):
         return res
