@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +17,7 @@ import numpy as np
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from services.bus import ros2_types
 from services.bus.limits import max_payload_bytes
 
 MSG_DIR = Path(__file__).with_name("msg")
@@ -45,19 +47,45 @@ class CodecError(ValueError):
 
 @functools.cache
 def typestore() -> Typestore:
-    """The shared typestore: ROS 2 Jazzy types plus every ``eis_msgs`` message."""
-    store = get_typestore(Stores.ROS2_JAZZY)
-    types: dict[str, Any] = {}
+    """The shared typestore: the ROS 2 Jazzy types the project uses (``ros2_types``, a copy
+    of rosbags' definitions) plus every ``eis_msgs`` message; any other Jazzy type is added
+    from rosbags' full store the first time it is named (:func:`store_with`)."""
+    store = Typestore()
+    types: dict[str, Any] = dict(ros2_types.FIELDDEFS)
     for path in sorted(MSG_DIR.glob("*.msg")):
         types.update(get_types_from_msg(path.read_text(), f"{CUSTOM_PACKAGE}/msg/{path.stem}"))
     store.register(types)
     return store
 
 
+_ADD_LOCK = threading.Lock()
+
+
+@functools.cache
+def _full_jazzy_fielddefs() -> dict[str, Any]:
+    return get_typestore(Stores.ROS2_JAZZY).fielddefs
+
+
+def store_with(type_name: str) -> Typestore:
+    """The shared typestore, holding ``type_name`` if rosbags' Jazzy store knows it (a type
+    outside ``ros2_types``, e.g. a foreign topic's, costs rosbags' full store once)."""
+    store = typestore()
+    if type_name in store.fielddefs:
+        return store
+    with _ADD_LOCK:
+        full = _full_jazzy_fielddefs()
+        if type_name in full and type_name not in store.fielddefs:
+            from services.bus.gen_ros2_types import closure
+
+            store.register({k: v for k, v in closure(full, (type_name,)).items()
+                            if k not in store.fielddefs})
+    return store
+
+
 def message_class(type_name: str) -> type:
     """The dataclass of a ROS 2 type such as ``sensor_msgs/msg/LaserScan``."""
     try:
-        return typestore().types[type_name]
+        return store_with(type_name).types[type_name]
     except KeyError:
         raise KeyError(f"unknown message type {type_name!r}") from None
 
@@ -90,8 +118,8 @@ def make(type_name: str, **fields: Any) -> Any:
     Arrays of primitives are numpy arrays of the field's dtype (``float32[] ranges`` is a
     float32 array); passing a list is converted.
     """
-    store = typestore()
     cls = message_class(type_name)
+    store = typestore()
     _, field_defs = store.fielddefs[type_name]
     names = {f[0] for f in field_defs}
     unknown = set(fields) - names
@@ -121,7 +149,7 @@ def _coerce(field_def: tuple, value: Any) -> Any:
 
 def encode(msg: Any) -> bytes:
     """CDR bytes (with the 4-byte encapsulation header) of a message."""
-    return bytes(typestore().serialize_cdr(msg, msg.__msgtype__))
+    return bytes(store_with(msg.__msgtype__).serialize_cdr(msg, msg.__msgtype__))
 
 
 def decode(payload: bytes | bytearray | memoryview, type_name: str) -> Any:
@@ -140,7 +168,7 @@ def decode(payload: bytes | bytearray | memoryview, type_name: str) -> Any:
     if data[0] != 0 or data[1] not in (0, 1):
         raise CodecError(f"{type_name}: bad CDR encapsulation header {data[:4].hex()}")
     try:
-        return typestore().deserialize_cdr(data, type_name)
+        return store_with(type_name).deserialize_cdr(data, type_name)
     except Exception as exc:  # rosbags raises assorted errors on truncated/garbage data
         raise CodecError(f"{type_name}: {type(exc).__name__}: {exc}") from exc
 
@@ -148,13 +176,13 @@ def decode(payload: bytes | bytearray | memoryview, type_name: str) -> Any:
 @functools.cache
 def msgdef(type_name: str) -> str:
     """The concatenated ``.msg`` definition (rosbag2's MCAP schema data, ``ros2msg``)."""
-    return typestore().generate_msgdef(type_name, ros_version=2)[0]
+    return store_with(type_name).generate_msgdef(type_name, ros_version=2)[0]
 
 
 @functools.cache
 def type_hash(type_name: str) -> str:
     """The RIHS01 type hash used in rmw_zenoh keys (``RIHS01_<hex>``)."""
-    return typestore().hash_rihs01(type_name)
+    return store_with(type_name).hash_rihs01(type_name)
 
 
 def dds_type_name(type_name: str) -> str:
