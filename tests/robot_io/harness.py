@@ -14,7 +14,8 @@ from typing import Any
 from services.bus import codec, schema
 from services.bus.zenoh_bus import Bus, BusConfig, Received
 
-TERMINAL = (2, 3)  # DONE, FAILED
+DONE, FAILED = 2, 3
+TERMINAL = (DONE, FAILED)
 
 
 class RobotIoUnderTest:
@@ -69,14 +70,43 @@ class RobotIoUnderTest:
         return [r.msg for r in list(self.received["/robot/status"]) if r.msg.command_id == cid]
 
     def wait_done(self, cid: int, timeout_s: float = 60.0) -> Any:
-        """The terminal status (done or failed) of command ``cid``."""
+        """The terminal status (done or failed) of command ``cid``, once every sensor
+        message the action produced is here too.
+
+        Topics may arrive out of order with each other (RobotStatus.msg): the last image of
+        a look-around can come after its DONE. Like the services, the harness waits for
+        the status's ``last_scan_stamp`` / ``last_image_stamp`` on their topics (depth is
+        paired with the image), and for the pose (``/odom``, ``/tf``) the status reports: at
+        its stamp when the action is done, else at its last sensor message's.
+        """
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             final = [s for s in self.statuses(cid) if s.state in TERMINAL]
-            if final:
+            if final and self._caught_up(final[0]):
                 return final[0]
             time.sleep(0.02)
         raise TimeoutError(f"command {cid} did not finish: {self.stderr()}")
+
+    def _caught_up(self, status: Any) -> bool:
+        """Whether each topic has a message stamped at or after what ``status`` declares."""
+        pose_ns = _ns(status.header.stamp if status.state == DONE else status.last_sensor_stamp)
+        wanted = {
+            schema.SCAN.name: _ns(status.last_scan_stamp),
+            schema.IMAGE.name: _ns(status.last_image_stamp),
+            schema.DEPTH.name: _ns(status.last_image_stamp),
+            schema.ODOM.name: pose_ns,
+            schema.TF.name: pose_ns,
+        }
+        return all(stamp_ns == 0 or self._latest_ns(name) >= stamp_ns
+                   for name, stamp_ns in wanted.items())
+
+    def _latest_ns(self, topic_name: str) -> int:
+        got = self.received[topic_name]
+        if not got:
+            return -1
+        msg = got[-1].msg
+        header = msg.transforms[-1].header if topic_name == schema.TF.name else msg.header
+        return _ns(header.stamp)
 
     def payloads(self, topic: schema.Topic) -> list[bytes]:
         return [r.payload for r in list(self.received[topic.name])]
@@ -104,3 +134,8 @@ class RobotIoUnderTest:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _ns(stamp: Any) -> int:
+    """A builtin_interfaces/Time in integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
