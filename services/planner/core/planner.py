@@ -84,7 +84,10 @@ def euclidean_travel_time_fn(v_robot_m_s: float) -> TravelTimeFn:
     def fn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         a = np.asarray(a, dtype=float).reshape(-1, 2)
         b = np.asarray(b, dtype=float).reshape(-1, 2)
-        d = np.linalg.norm(a[:, None, :] - b[None, :, :], axis=-1) / v_robot_m_s
+        dx = a[:, None, 0] - b[None, :, 0]
+        dy = a[:, None, 1] - b[None, :, 1]
+        # np.linalg.norm's sum of squares to the bit, without its (n, m, 2) temporaries
+        d = np.sqrt(dx * dx + dy * dy) / v_robot_m_s
         return np.where(np.isfinite(d), d, np.inf)
 
     return fn
@@ -727,24 +730,35 @@ def _order_problem(out: _Groups, ctx: VerifyContext, params: PlannerParams, elap
         between = between.copy()
         np.fill_diagonal(between, 0.0)
     else:  # the paper's Sec. IV-C-2: minimum over entry-point pairs
-        t_start = np.array([tt[ROBOT, e].min() for e in out.entries]) if n else np.zeros(0)
-        t_goal = np.array([tt[e, GOAL].min() for e in out.entries]) if n else np.zeros(0)
+        t_start, t_goal, between = _entry_minima(tt, out.entries)
         robot, goal = ctx.points[ROBOT], ctx.points[GOAL]
         for g, mem in enumerate(out.members_of):  # already inside the verification area
             if any(np.linalg.norm(robot - cv.xy) <= _range_of(cv, ctx) for cv in mem):
                 t_start[g] = 0.0
             if any(np.linalg.norm(goal - cv.xy) <= _range_of(cv, ctx) for cv in mem):
                 t_goal[g] = 0.0
-        between = np.zeros((n, n))
-        for a in range(n):
-            for c in range(n):
-                if a != c:
-                    between[a, c] = tt[np.ix_(out.entries[a], out.entries[c])].min()
     return OrderProblem(np.array([g.value for g in out.groups], dtype=float),
                         np.array([g.t_obs_s for g in out.groups], dtype=float)
                         + params.replan_s,
                         np.asarray(t_start, float), np.asarray(t_goal, float), between,
                         float(tt[ROBOT, GOAL]), elapsed, loss)
+
+
+def _entry_minima(tt: np.ndarray, entries: list[np.ndarray]
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Robot to each group, each group to the goal, and group to group (zero diagonal):
+    the minimum travel time over their entry points (every group has at least one)."""
+    n = len(entries)
+    if n == 0:
+        return np.zeros(0), np.zeros(0), np.zeros((0, 0))
+    at = np.concatenate(entries)
+    first = np.cumsum([0] + [e.size for e in entries[:-1]])
+    t_start = np.minimum.reduceat(tt[ROBOT, at], first)
+    t_goal = np.minimum.reduceat(tt[at, GOAL], first)
+    between = np.minimum.reduceat(np.minimum.reduceat(tt[np.ix_(at, at)], first, axis=0),
+                                  first, axis=1)
+    np.fill_diagonal(between, 0.0)
+    return t_start, t_goal, between
 
 
 def _range_of(cv: CandidateView, ctx: VerifyContext) -> float:

@@ -45,7 +45,9 @@ def room_travel_time_fn(outline_m, v_robot_m_s: float, margin_m: float = 0.0,
         a = np.asarray(a, dtype=float).reshape(-1, 2)
         b = np.asarray(b, dtype=float).reshape(-1, 2)
         t = base(a, b)
-        return np.where(inside(a)[:, None] & inside(b)[None, :], t, np.inf)
+        in_a = inside(a)
+        in_b = in_a if b.shape == a.shape and np.array_equal(a, b) else inside(b)
+        return np.where(in_a[:, None] & in_b[None, :], t, np.inf)
 
     return fn
 
