@@ -118,9 +118,16 @@ def exact_dp(problem: OrderProblem) -> SearchResult:
     for b in range(n):
         pop += ((masks >> b) & 1).astype(np.int16)
     between = np.where(np.isfinite(problem.t_between_s), problem.t_between_s, np.inf)
+    into = np.ascontiguousarray(between.T)[None]  # into[0, h, j]: from group j to group h
     for k in range(2, n + 1):
         layer = masks[pop == k]
-        for h in range(n):
+        if layer.size * n * n <= DP_SMALL_LAYER_CELLS:  # every last group h in one step
+            has = (layer[:, None] >> np.arange(n)[None, :]) & 1 == 1
+            prev = layer[:, None] ^ bits[None, :]  # the subset before h (when it holds h)
+            reach = np.min(best[prev] + into, axis=2) + problem.t_obs_s[None, :]
+            best[layer] = np.where(has, reach, np.inf)
+            continue
+        for h in range(n):  # large layers: only the subsets that hold h (the same sums)
             sel = layer[(layer >> h) & 1 == 1]
             prev = sel ^ (1 << h)
             cand = best[prev] + between[:, h][None, :]
@@ -155,6 +162,12 @@ def exact_dp(problem: OrderProblem) -> SearchResult:
     seq = min(s for s, t in zip(seqs, times, strict=True) if t <= ceiling)
     return _result(problem, seq, "exact_dp", True)
 
+
+DP_SMALL_LAYER_CELLS = 1 << 14
+"""exact_dp takes a layer of subsets whose (subset, last, previous) cells are at most this
+in one step, a quarter of them wasted on subsets without the last group; larger layers it
+takes one last group at a time. Measured with ``python benchmarks/planner.py``: one step
+per layer is the faster up to about this size (numpy's per-call cost dominates below)."""
 
 TIED_ROUTES_CAP = 64  # routes of one (subset, last group) enumerated as ties, at most
 
