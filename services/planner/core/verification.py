@@ -211,10 +211,10 @@ class _Bounds:
         into = np.where(np.isfinite(into), into, 0.0)
         a = into + t_verify_s + p * exit_s
         ratio = np.where(p > 0, a / np.maximum(p, 1e-300), INF)
-        self.order = [int(i) for i in np.lexsort((np.arange(n), a, ratio))]
-        self.a = [float(v) for v in a]
-        self.p = [float(v) for v in p]
-        self.give_up = [float(v) for v in give_up_s]
+        self.order = np.lexsort((np.arange(n), a, ratio)).tolist()
+        self.a = a.tolist()
+        self.p = p.tolist()
+        self.give_up = np.asarray(give_up_s, dtype=float).tolist()
         # (bit, a, 1 - P, give-up) in the static order: lb's loop reads one tuple per step
         self._items = [(1 << x, self.a[x], 1.0 - self.p[x], self.give_up[x])
                        for x in self.order]
@@ -268,7 +268,7 @@ class ChainSolver:
         self.fail = [1.0 - v for v in self.bounds.p]
         self.imm = [self.t_verify_s + self.bounds.p[x] * float(self.exit_arr[x])
                     for x in range(self.n)]
-        self.c_rows = [[float(v) for v in row] for row in self.c_vv]
+        self.c_rows = self.c_vv.tolist()  # Python floats: the search reads them one by one
         # memo[(y, rem)] = (value, first, tol, static): value within tol of t*(y, rem); static:
         # the value is that of trying rem in the bound's static order.
         self.memo: dict[tuple[int, int], tuple[float, int, float, bool]] = {}
@@ -365,7 +365,7 @@ class ChainSolver:
         n = self.n
         if n == 0:
             return ChainSolution(float(give_up_start_s), [], True, 0.0)
-        row = [float(v) for v in _finite_costs(np.asarray(c_start, dtype=float).reshape(n))]
+        row = _finite_costs(np.asarray(c_start, dtype=float).reshape(n)).tolist()
         give_up_start_s = float(_finite_costs(np.asarray([give_up_start_s], dtype=float))[0])
         full = (1 << n) - 1
         nodes0 = self.nodes
