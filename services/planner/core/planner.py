@@ -243,36 +243,52 @@ def plan_observations(
     base = _prepare_base(state, params, loss, travel_time_fn, p_recog_by_bin, tables,
                          line_of_sight_fn)
 
-    def planned(split: set[str], looks: set[str] = frozenset()) -> tuple[Prepared, Plan]:
+    def planned(split: set[str], looks: set[str] = frozenset()) -> _Pass:
         prep = _assemble(base, split, looks)
-        return prep, plan_prepared(prep, method, rng, max_iters, params.early_value_order,
-                                   budget)
+        return _Pass(prep, *_search(prep, method, rng, max_iters, params.early_value_order,
+                                    budget))
 
-    prep, plan = planned(set())
+    best = planned(set())
     split: set[str] = set()
     for widen in (False, True) if params.split_chosen_groups else (False,):
-        chosen = {s.group_id for s in plan.steps}
-        left_out = [g for g in prep.groups if g.kind == "objects" and g.id not in chosen]
-        pool = left_out if not widen else (prep.groups if left_out else [])
+        chosen = {s.group_id for s in best.plan.steps}
+        left_out = [g for g in best.prep.groups if g.kind == "objects" and g.id not in chosen]
+        pool = left_out if not widen else (best.prep.groups if left_out else [])
         multi = {g.id for g in pool if g.kind == "objects" and len(g.members) > 1}
         if not multi - split:
             continue
-        alt_prep, alt = planned(split | multi)
-        if _better(alt, plan):
-            plan, prep, split = alt, alt_prep, split | multi
+        alt = planned(split | multi)
+        if _better(alt.plan, best.plan):
+            best, split = alt, split | multi
     if not params.one_look:
-        return plan
-    chosen = {s.group_id for s in plan.steps}
-    looks = {m for g in prep.groups if g.kind == "objects" and g.id not in chosen
+        return best.finished()
+    chosen = {s.group_id for s in best.plan.steps}
+    looks = {m for g in best.prep.groups if g.kind == "objects" and g.id not in chosen
              for m in g.members}
     if not looks:
-        return plan
-    _, alt = planned(split, looks)
-    if _better(alt, plan):
-        return alt
+        return best.finished()
+    alt = planned(split, looks)
+    if _better(alt.plan, best.plan):
+        return alt.finished()
     # the looks that did not fit still name their viewpoints (Executive._last_look)
-    plan.dropped = [*plan.dropped, *(d for d in alt.dropped if d.get("looks"))]
+    plan = best.finished()
+    plan.dropped = [*plan.dropped, *(d for d in alt.plan.dropped if d.get("looks"))]
     return plan
+
+
+@dataclass
+class _Pass:
+    """One grouping pass of :func:`plan_observations`: its plan still without the next
+    action, which only the pass that wins needs (``finished``)."""
+
+    prep: Prepared
+    plan: Plan
+    res: SearchResult | None
+
+    def finished(self) -> Plan:
+        if self.res is not None:
+            self.plan.next_action = _next_action(self.prep, self.res)
+        return self.plan
 
 
 def _better(a: Plan, b: Plan) -> bool:
@@ -286,17 +302,23 @@ def plan_prepared(prep: Prepared, method: str = "auto", rng: np.random.Generator
                   budget: SearchBudget | None = None) -> Plan:
     """Order search and the Plan for a prepared state (``early_value``: under a deadline,
     the chosen set in the order that collects value earliest, ``search.early_value_order``)."""
+    return _Pass(prep, *_search(prep, method, rng, max_iters, early_value, budget)).finished()
+
+
+def _search(prep: Prepared, method: str, rng: np.random.Generator | None, max_iters: int,
+            early_value: bool, budget: SearchBudget | None
+            ) -> tuple[Plan, SearchResult | None]:
+    """:func:`plan_prepared` but the next action: the plan and its search result."""
     if prep.ctx is None:
         return Plan([], math.inf, 0.0, math.inf, math.inf, -math.inf,
                     prep.problem.loss.to_dict(), elapsed_s=0.0, method="none", exact=False,
-                    dropped=prep.dropped, errors=prep.errors)
+                    dropped=prep.dropped, errors=prep.errors), None
     res = solve_order(prep.problem, method, rng, max_iters, budget=budget)
     if early_value:
         res = early_value_order(prep.problem, res)
     plan = build_plan(prep.problem, res, prep.groups, prep.problem.loss)
     plan.dropped, plan.errors = prep.dropped, prep.errors
-    plan.next_action = _next_action(prep, res)
-    return plan
+    return plan, res
 
 
 @dataclass
