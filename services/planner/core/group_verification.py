@@ -21,6 +21,7 @@ The better (smaller expected time) of the two is kept.
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -85,6 +86,12 @@ def _clean(a: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(a), a, BIG_S)
 
 
+def _clean_s(t: float) -> float:
+    """:func:`_clean` of one number, without an array."""
+    t = float(t)
+    return t if math.isfinite(t) else BIG_S
+
+
 def _finite(t: float) -> float:
     return float(t) if t < BIG_S / 10 else float("inf")
 
@@ -103,7 +110,7 @@ def eq1_from(ctx: VerifyContext, cv: CandidateView, start: int, goal: int) -> Gr
         table = ctx.tables.solver(cv.p[u], _clean(tt[np.ix_(vp, vp)]), to_goal, to_goal,
                                   ctx.params.t_verify_s)
         ctx.solvers[tkey] = table
-    sol = ctx.tables.solution(*table, _clean(tt[start, vp]), float(_clean(tt[start, goal])))
+    sol = ctx.tables.solution(*table, _clean(tt[start, vp]), _clean_s(tt[start, goal]))
     t = _finite(sol.expected_time_s)
     first = int(vp[sol.first]) if sol.first is not None and np.isfinite(t) else None
     return GroupVerification(t, "single", first, [cv.id], sol.exact, sol.gap_s)
@@ -179,7 +186,7 @@ def parallel(ctx: VerifyContext, members: list[CandidateView], pv: ParallelView 
                 continue
             left = [members[i] for i, o in enumerate(outcome) if not o]
             if not left:
-                cont = float(_clean(ctx.tt[x, goal]))
+                cont = _clean_s(ctx.tt[x, goal])
             else:
                 r = sequential(ctx, left, int(x), goal)
                 cont = r.expected_time_s if np.isfinite(r.expected_time_s) else BIG_S
@@ -189,7 +196,7 @@ def parallel(ctx: VerifyContext, members: list[CandidateView], pv: ParallelView 
     tt = ctx.tt
     give_up = _clean(tt[vp, goal])
     sol = ctx.tables.t_star(p_any, _clean(tt[np.ix_(vp, vp)]), _clean(tt[start, vp]),
-                            exit_s, give_up, float(_clean(tt[start, goal])),
+                            exit_s, give_up, _clean_s(tt[start, goal]),
                             ctx.params.t_verify_s)
     t = _finite(sol.expected_time_s)
     first = int(vp[sol.first]) if sol.first is not None and np.isfinite(t) else None

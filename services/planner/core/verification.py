@@ -366,7 +366,7 @@ class ChainSolver:
         if n == 0:
             return ChainSolution(float(give_up_start_s), [], True, 0.0)
         row = _finite_costs(np.asarray(c_start, dtype=float).reshape(n)).tolist()
-        give_up_start_s = float(_finite_costs(np.asarray([give_up_start_s], dtype=float))[0])
+        give_up_start_s = _finite_cost(float(give_up_start_s))
         full = (1 << n) - 1
         nodes0 = self.nodes
         truncated0 = self.truncated
@@ -407,6 +407,11 @@ class ChainSolver:
 def _finite_costs(a: np.ndarray) -> np.ndarray:
     """Unreachable (non-finite or negative) travel becomes BIG_S: the search stays finite."""
     return np.where(np.isfinite(a) & (a >= 0), a, BIG_S)
+
+
+def _finite_cost(t: float) -> float:
+    """:func:`_finite_costs` of one number, without an array."""
+    return t if math.isfinite(t) and t >= 0 else BIG_S
 
 
 def solve_bnb(prob: ChainProblem, eps_s: float = 1e-6, max_nodes: int = 20_000
