@@ -152,6 +152,10 @@ def _dispatch(argv: list[str] | None) -> int:
     if command not in COMMANDS:
         print(f"eis: unknown command {command!r}\n\n{USAGE}", file=sys.stderr)
         return 2
+    if command == "up":  # its fork server's imports start before the launcher's own
+        from services.launch.zygote import start_early
+
+        start_early(rest)
     return _run(COMMANDS[command], rest)
 
 

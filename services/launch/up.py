@@ -52,7 +52,7 @@ from services.launch import credentials
 from services.launch.estop import ENDPOINT_FILE
 from services.launch.processes import Reaper, ServiceProcess, first_dead, stop_all, wait_until
 from services.launch.summary_files import planner_facts, preload_drawing, write_summary_files
-from services.launch.zygote import Zygote, preload_modules
+from services.launch.zygote import BACKENDS, Zygote, preload_modules
 
 log = logging.getLogger("up")
 
@@ -124,7 +124,7 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
     p.add_argument("--planner", choices=PLANNERS, default="eis",
                    help="eis: the paper's planner; greedy: nearest candidate/frontier baseline")
-    p.add_argument("--backend", choices=("pybullet", "ros2"), default="pybullet")
+    p.add_argument("--backend", choices=BACKENDS, default=BACKENDS[0])
     p.add_argument("--seed", type=SEED, default=None, help="seed (default: the scenario's)")
     p.add_argument("--out", type=Path, default=None, help="output folder")
     p.add_argument("--port", type=_port, default=7447,

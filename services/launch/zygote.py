@@ -18,6 +18,7 @@ robot no process of the stack loads it (``tests/robot_io/test_ros2_mission.py``)
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import io
 import multiprocessing
@@ -45,9 +46,32 @@ SERVICE_PRELOAD = (
 SIM_PRELOAD = ("services.launch.zygote_sim",)
 
 
+#: robot_io's backends, the default first (``eis up --backend``)
+BACKENDS = ("pybullet", "ros2")
+
+
 def preload_modules(backend: str) -> list[str]:
     """What the fork server imports before it forks a service, for robot_io's ``backend``."""
     return [*SERVICE_PRELOAD, *(SIM_PRELOAD if backend == "pybullet" else ())]
+
+
+def start_early(up_argv: Sequence[str]) -> None:
+    """Start ``eis up``'s fork server now, before the launcher imports its own modules: the
+    server's imports (most of the stack's start-up) then overlap the launcher's and the
+    hub's instead of following them. ``up_argv`` is read only for ``--no-fork`` and
+    ``--backend`` (nothing for ``--help``); ``eis up`` parses it again, and its
+    :class:`Zygote` finds this server running (``ensure_running``)."""
+    if any(a in ("-h", "--help") for a in up_argv):
+        return
+    early = argparse.ArgumentParser(add_help=False)
+    early.add_argument("--no-fork", action="store_true")
+    early.add_argument("--backend", choices=BACKENDS, default=BACKENDS[0])
+    try:
+        known, _ = early.parse_known_args(list(up_argv))
+    except SystemExit:  # a bad value: eis up's own parser says so
+        return
+    if not known.no_fork:
+        Zygote(preload_modules(known.backend))
 
 
 class Zygote:

@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from services.cli import MODULES_REPORT_ENV
+from services.launch import zygote as zygote_module
 from services.launch.processes import ServiceProcess, wait_until
 from services.launch.up import port_open
 from services.launch.zygote import Zygote, preload_modules
@@ -72,3 +73,21 @@ def test_closing_the_server_ends_it_and_the_next_fork_gets_a_new_one(zygote: Zyg
                            zygote=zygote)
     assert again.stop(timeout_s=30) == 2
     assert server._forkserver_pid not in (None, pid)
+
+
+@pytest.mark.parametrize(("argv", "preload"), [
+    ([], preload_modules("pybullet")),
+    (["--loss", "hard", "--backend", "ros2"], preload_modules("ros2")),
+    (["--backend=ros2", "--mission", "m.toml"], preload_modules("ros2")),
+    (["--no-fork"], None),
+    (["--help"], None),
+    (["--backend", "gazebo"], None),  # eis up's own parser rejects it
+])
+def test_eis_up_starts_its_fork_server_before_its_imports(monkeypatch: pytest.MonkeyPatch,
+                                                          argv: list[str], preload) -> None:
+    """``start_early`` reads only the flags that decide the server's preload, as eis up does."""
+    started: list[list[str]] = []
+    monkeypatch.setattr(zygote_module.Zygote, "__init__",
+                        lambda self, modules: started.append(list(modules)))
+    zygote_module.start_early(argv)
+    assert started == ([] if preload is None else [preload])
