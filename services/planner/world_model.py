@@ -399,9 +399,9 @@ def pull_taut(start_xy: Sequence[float], path: np.ndarray, traversable: np.ndarr
     dense = _densify(np.vstack([start[None, :], corners]), res_m)[1:]
     out, anchor, i = [], start, 0
     while i < len(dense):
-        ok = _clear_from(anchor, dense[i:], traversable, geometry, 0.25 * res_m,
-                         1.5 * res_m if not out else 0.0)
-        j = i + (int(np.flatnonzero(ok)[-1]) if ok.any() else 0)
+        last = _last_clear_from(anchor, dense[i:], traversable, geometry, 0.25 * res_m,
+                                1.5 * res_m if not out else 0.0)
+        j = i + max(last, 0)
         out.append(dense[j])
         anchor, i = dense[j], j + 1
     pts = np.asarray(out)
@@ -426,18 +426,45 @@ def _densify(pts: np.ndarray, step_m: float) -> np.ndarray:
     return np.vstack(out)
 
 
+COARSE_SAMPLE_STRIDE = 16
+""":func:`_clear_from` first tests every this many of a segment's samples (the same points):
+a segment that fails there fails, so most segments of a path around an obstacle are
+rejected on a sixteenth of their samples and only the rest are tested on all of them."""
+
+
+def _last_clear_from(a: np.ndarray, targets: np.ndarray, traversable: np.ndarray,
+                     geometry: Any, step_m: float, skip_m: float) -> int:
+    """Index of the last target whose segment from ``a`` :func:`_clear_from` finds clear
+    (-1: none)."""
+    ok = _clear_from(a, targets, traversable, geometry, step_m, skip_m)
+    return int(np.flatnonzero(ok)[-1]) if ok.any() else -1
+
+
 def _clear_from(a: np.ndarray, targets: np.ndarray, traversable: np.ndarray, geometry: Any,
                 step_m: float, skip_m: float) -> np.ndarray:
     """Bool (K,): is the straight segment from ``a`` to each target on traversable cells
-    (samples within ``skip_m`` of ``a`` not tested)?"""
+    (samples within ``skip_m`` of ``a`` not tested)? Each segment is sampled at the same
+    ``n + 1`` fractions of its length, ``step_m`` apart on the longest; the verdicts are
+    those of testing every sample, found testing every ``COARSE_SAMPLE_STRIDE``-th first."""
     d = np.linalg.norm(targets - a[None, :], axis=1)
     n = max(int(np.ceil(d.max() / step_m)), 1) if len(d) else 1
     t = np.linspace(0.0, 1.0, n + 1)
+    ok = _samples_clear(a, targets, d, t[::COARSE_SAMPLE_STRIDE], traversable, geometry,
+                        skip_m)
+    if ok.any():
+        ok[ok] = _samples_clear(a, targets[ok], d[ok], t, traversable, geometry, skip_m)
+    return ok
+
+
+def _samples_clear(a: np.ndarray, targets: np.ndarray, d: np.ndarray, t: np.ndarray,
+                   traversable: np.ndarray, geometry: Any, skip_m: float) -> np.ndarray:
+    """Bool (K,): every sample ``a + (target - a) * t`` on a traversable cell, or within
+    ``skip_m`` of ``a``."""
     pts = a[None, None, :] + (targets - a[None, :])[:, None, :] * t[None, :, None]
     ix, iy, inside = geometry.world_to_cell(pts.reshape(-1, 2))
     good = inside.copy()
     good[inside] = traversable[iy[inside], ix[inside]]
-    good = good.reshape(len(targets), n + 1)
+    good = good.reshape(len(targets), t.size)
     good |= (d[:, None] * t[None, :]) <= skip_m
     return good.all(axis=1)
 

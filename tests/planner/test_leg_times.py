@@ -25,6 +25,7 @@ import pytest
 
 from services.bus import schema
 from services.mapper.core.grid_map import GridGeometry
+from services.planner import world_model
 from services.planner.node import build_handler
 from services.planner.world_model import pull_taut
 from tests.planner.test_executive import START, S, commands, consistent, status
@@ -61,6 +62,27 @@ def test_a_path_around_one_corner_turns_once() -> None:
     assert _on_cells(start, path, ok, geo)
     assert len(path) == 2, path  # one waypoint at the corner, then the end
     assert np.allclose(path[-1], [3.5, 3.5])
+
+
+def test_sight_lines_tested_coarse_first_give_every_sample_s_verdict() -> None:
+    """_clear_from rejects on a subset of the samples first; the verdicts must be those of
+    testing all of them (random walls, anchors and targets, skip radius on and off)."""
+    rng = np.random.default_rng(11)
+    geo = GridGeometry(0.0, 0.0, RES_M, 120, 100)
+    for trial in range(40):
+        ok = rng.uniform(size=(100, 120)) > 0.02 * (trial % 5)
+        for _ in range(3):  # walls of a few cells
+            x0, y0 = rng.integers(0, 110), rng.integers(0, 90)
+            ok[y0:y0 + rng.integers(1, 10), x0:x0 + rng.integers(1, 10)] = False
+        a = rng.uniform([0.0, 0.0], [6.0, 5.0])
+        targets = rng.uniform([-0.5, -0.5], [6.5, 5.5], size=(int(rng.integers(1, 60)), 2))
+        for skip_m in (0.0, 1.5 * RES_M):
+            d = np.linalg.norm(targets - a[None, :], axis=1)
+            n = max(int(np.ceil(d.max() / (0.25 * RES_M))), 1)
+            every = world_model._samples_clear(a, targets, d, np.linspace(0.0, 1.0, n + 1),
+                                               ok, geo, skip_m)
+            got = world_model._clear_from(a, targets, ok, geo, 0.25 * RES_M, skip_m)
+            assert got.tolist() == every.tolist()
 
 
 def test_a_last_segment_shorter_than_a_cell_diagonal_is_not_walked() -> None:
