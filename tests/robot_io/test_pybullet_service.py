@@ -93,10 +93,15 @@ def test_busy_and_stop(zenoh_hub: str) -> None:
 def test_watchdog_halts_a_robot_left_alone(zenoh_hub: str) -> None:
     args = ("--scenario", "paper_fig10", "--watchdog-s", "0.3", "--hold-s", "0")
     with RobotIoUnderTest(zenoh_hub, *args, heartbeat=False) as rio:
-        far = (START[0] + 4.0, START[1])  # 16 s of sim time: seconds of wall time
-        verdict = rio.wait_done(rio.command("move", path_x_m=[far[0]], path_y_m=[far[1]]))
+        # 4 m out and back five times: 40 m, far more sim time than robot_io simulates in
+        # the watchdog's 0.3 s of wall time on any machine (it ran 6 s of sim in 0.3 s here)
+        far = (START[0] + 4.0, START[1])
+        legs = [far, START] * 5
+        walk_s = 4.0 * len(legs) / V  # without the turns in place at the waypoints
+        verdict = rio.wait_done(rio.command("move", path_x_m=[x for x, _ in legs],
+                                            path_y_m=[y for _, y in legs]))
         assert verdict.state == 3 and "watchdog" in verdict.reason
-        assert verdict.pose_x_m < far[0] - 0.5
+        assert verdict.duration_s < walk_s / 2  # halted early in the walk
         assert rio.wait_done(rio.command("observe")).state == 2  # a new command is served
 
 
