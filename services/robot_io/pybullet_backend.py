@@ -196,6 +196,10 @@ class PyBulletBackend(Backend):
         if not image_only and state.t_s != self._last_scan_t_s:
             yield self._scan(stamp_ns)
         yield self._image(stamp_ns)
+        # the camera's next frame on the move is a walking period after this one, as after
+        # a walking frame: the first step of the next pan or move used to render a second
+        # frame of the same view 0.1 s later, above the declared walking rate
+        self._next_image_s = state.t_s + self._image_period_s
 
     # -- Backend -----------------------------------------------------------------------
     def advance(self, duration_s: float) -> Iterator[SensorEvent]:
