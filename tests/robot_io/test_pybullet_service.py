@@ -79,15 +79,17 @@ def test_path_through_a_wall_is_refused(zenoh_hub: str) -> None:
 
 def test_busy_and_stop(zenoh_hub: str) -> None:
     with RobotIoUnderTest(zenoh_hub, "--scenario", "paper_fig10") as rio:
-        far = (START[0] + 4.0, START[1])
-        long_move = rio.command("move", path_x_m=[far[0]], path_y_m=[far[1]])
+        legs = [(START[0] + 4.0, START[1]), START] * 5  # 40 m: far longer than the stop takes
+        walk_s = 4.0 * len(legs) / V
+        long_move = rio.command("move", path_x_m=[x for x, _ in legs],
+                                path_y_m=[y for _, y in legs])
         busy = rio.command("observe")
         stop = rio.command("stop")
         moved = rio.wait_done(long_move)
         assert rio.wait_done(busy).reason.startswith("busy")
         assert rio.wait_done(stop).state == 2
         assert moved.state == 3 and "stopped by command" in moved.reason
-        assert moved.pose_x_m < far[0] - 0.5  # halted well short of the goal
+        assert moved.duration_s < walk_s / 2  # halted early in the walk
 
 
 def test_watchdog_halts_a_robot_left_alone(zenoh_hub: str) -> None:
