@@ -399,9 +399,9 @@ def pull_taut(start_xy: Sequence[float], path: np.ndarray, traversable: np.ndarr
     dense = _densify(np.vstack([start[None, :], corners]), res_m)[1:]
     out, anchor, i = [], start, 0
     while i < len(dense):
-        last = _last_clear_from(anchor, dense[i:], traversable, geometry, 0.25 * res_m,
-                                1.5 * res_m if not out else 0.0)
-        j = i + max(last, 0)
+        ok = _clear_from(anchor, dense[i:], traversable, geometry, 0.25 * res_m,
+                         1.5 * res_m if not out else 0.0)
+        j = i + (int(np.flatnonzero(ok)[-1]) if ok.any() else 0)
         out.append(dense[j])
         anchor, i = dense[j], j + 1
     pts = np.asarray(out)
@@ -430,14 +430,6 @@ COARSE_SAMPLE_STRIDE = 16
 """:func:`_clear_from` first tests every this many of a segment's samples (the same points):
 a segment that fails there fails, so most segments of a path around an obstacle are
 rejected on a sixteenth of their samples and only the rest are tested on all of them."""
-
-
-def _last_clear_from(a: np.ndarray, targets: np.ndarray, traversable: np.ndarray,
-                     geometry: Any, step_m: float, skip_m: float) -> int:
-    """Index of the last target whose segment from ``a`` :func:`_clear_from` finds clear
-    (-1: none)."""
-    ok = _clear_from(a, targets, traversable, geometry, step_m, skip_m)
-    return int(np.flatnonzero(ok)[-1]) if ok.any() else -1
 
 
 def _clear_from(a: np.ndarray, targets: np.ndarray, traversable: np.ndarray, geometry: Any,

@@ -11,7 +11,7 @@ import time
 from collections import defaultdict
 from typing import Any
 
-from services.bus import codec, schema
+from services.bus import codec, schema, stamps
 from services.bus.zenoh_bus import Bus, BusConfig, Received
 
 DONE, FAILED = 2, 3
@@ -89,11 +89,12 @@ class RobotIoUnderTest:
 
     def _caught_up(self, status: Any) -> bool:
         """Whether each topic has a message stamped at or after what ``status`` declares."""
-        pose_ns = _ns(status.header.stamp if status.state == DONE else status.last_sensor_stamp)
+        pose = status.header.stamp if status.state == DONE else status.last_sensor_stamp
+        pose_ns = stamps.to_ns(pose)
         wanted = {
-            schema.SCAN.name: _ns(status.last_scan_stamp),
-            schema.IMAGE.name: _ns(status.last_image_stamp),
-            schema.DEPTH.name: _ns(status.last_image_stamp),
+            schema.SCAN.name: stamps.to_ns(status.last_scan_stamp),
+            schema.IMAGE.name: stamps.to_ns(status.last_image_stamp),
+            schema.DEPTH.name: stamps.to_ns(status.last_image_stamp),
             schema.ODOM.name: pose_ns,
             schema.TF.name: pose_ns,
         }
@@ -106,7 +107,7 @@ class RobotIoUnderTest:
             return -1
         msg = got[-1].msg
         header = msg.transforms[-1].header if topic_name == schema.TF.name else msg.header
-        return _ns(header.stamp)
+        return stamps.to_ns(header.stamp)
 
     def payloads(self, topic: schema.Topic) -> list[bytes]:
         return [r.payload for r in list(self.received[topic.name])]
@@ -134,8 +135,3 @@ class RobotIoUnderTest:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def _ns(stamp: Any) -> int:
-    """A builtin_interfaces/Time in integer nanoseconds."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
