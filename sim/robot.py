@@ -385,17 +385,19 @@ class SimRobot:
         return self.lrf.scan(self.pose if pose is None else pose, self._rng_lrf)
 
     def render_frame(self, pose: Pose2 | None = None, pan_rad: float | None = None,
-                     tilt_rad: float | None = None, segmentation: bool = True) -> Frame:
+                     tilt_rad: float | None = None, segmentation: bool = True,
+                     subsample: int = 1) -> Frame:
         """A full camera frame (rgb, noisy depth, segmentation unless not asked, camera
-        pose)."""
+        pose); ``subsample`` as :meth:`HeadCamera.render`'s."""
         return self.camera.render(self.pose if pose is None else pose,
                                   self.pan_rad if pan_rad is None else pan_rad, tilt_rad,
-                                  self._rng_depth, segmentation)
+                                  self._rng_depth, segmentation, subsample)
 
     def render(self, pose: Pose2 | None = None, pan_rad: float | None = None,
-               tilt_rad: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+               tilt_rad: float | None = None, subsample: int = 1
+               ) -> tuple[np.ndarray, np.ndarray]:
         """(rgb HxWx3 uint8, depth_m HxW float32) from the head camera (no segmentation)."""
-        f = self.render_frame(pose, pan_rad, tilt_rad, segmentation=False)
+        f = self.render_frame(pose, pan_rad, tilt_rad, segmentation=False, subsample=subsample)
         return f.rgb, f.depth_m
 
     def camera_info(self) -> CameraInfo:

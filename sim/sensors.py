@@ -200,6 +200,12 @@ def stereo_depth(depth_m: np.ndarray, fx_px: float, noise_k: float, rng: np.rand
     return np.maximum(fb / disparity, np.float32(near_m))
 
 
+def _nearest_index(n_src: int, n_dst: int) -> np.ndarray:
+    """For each of ``n_dst`` pixels along an axis, the source pixel of ``n_src`` (same extent)
+    whose cell holds its centre: ``floor((i + 0.5) n_src / n_dst)``."""
+    return (np.arange(n_dst) * 2 + 1) * n_src // (2 * n_dst)
+
+
 class HeadCamera:
     """The head camera rendered with TinyRenderer in a World's client."""
 
@@ -232,15 +238,51 @@ class HeadCamera:
         return CameraPose(eye, np.stack([right, down, forward], axis=1))
 
     def render(self, robot_pose: Pose2, pan_rad: float = 0.0, tilt_rad: float | None = None,
-               rng: np.random.Generator | None = None, segmentation: bool = True) -> Frame:
+               rng: np.random.Generator | None = None, segmentation: bool = True,
+               subsample: int = 1) -> Frame:
         """Render RGB + registered depth (noisy if rng is given) from the head camera.
 
         ``segmentation`` False: no segmentation mask (``Frame.segmentation`` all -1): the
         renderer skips it and the RGB and depth are the same, a few ms less per frame (what
-        robot_io publishes has none)."""
+        robot_io publishes has none). ``subsample`` n > 1: draw at 1/n of the width and
+        height (no supersampling), draw the depth noise there, and scale up to the camera's
+        size, bilinear for the RGB, nearest for depth and segmentation (no blend of a near
+        and a far surface): TinyRenderer's cost is per pixel, so such a frame costs about
+        n^2 times less, and it keeps the camera's size and intrinsics."""
         cam = self.pose(robot_pose, pan_rad, tilt_rad)
-        ss = self.spec.supersample
-        w, h = self.info.width_px * ss, self.info.height_px * ss
+        size = (self.info.width_px, self.info.height_px)
+        n = max(1, int(subsample))
+        ss = self.spec.supersample if n == 1 else 1
+        w, h = (size[0] * ss, size[1] * ss) if n == 1 else (max(1, size[0] // n),
+                                                             max(1, size[1] // n))
+        rgb, buf, seg = self._draw(cam, w, h, segmentation)
+        near, far = CAMERA_NEAR_M, CAMERA_FAR_M
+        background = buf >= np.float32(1.0 - 1e-6)
+        depth = np.float32(far * near) / (np.float32(far) - np.float32(far - near) * buf)
+        if ss > 1:
+            rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+            depth = depth[ss // 2 :: ss, ss // 2 :: ss]
+            background = background[ss // 2 :: ss, ss // 2 :: ss]
+            seg = seg[ss // 2 :: ss, ss // 2 :: ss] if seg is not None else None
+        if rng is not None and self.spec.depth_noise_k > 0.0:
+            # the full camera's disparity model (its fx), sampled at the drawn pixels
+            depth = stereo_depth(depth, self.info.fx, self.spec.depth_noise_k, rng, near)
+        depth[background] = np.inf
+        if (w, h) != size and ss == 1:
+            rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_LINEAR)
+            rows, cols = _nearest_index(h, size[1]), _nearest_index(w, size[0])
+            depth = depth[rows[:, None], cols]
+            seg = seg[rows[:, None], cols] if seg is not None else None
+        if seg is None:
+            seg = np.full(depth.shape, -1, dtype=np.int32)
+        else:
+            seg = np.where(seg < 0, -1, seg & ((1 << 24) - 1))
+        return Frame(np.ascontiguousarray(rgb), np.ascontiguousarray(depth), seg, cam)
+
+    def _draw(self, cam: CameraPose, w: int, h: int, segmentation: bool
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """TinyRenderer's RGB (h, w, 3) uint8, depth buffer (h, w) float32 and raw
+        segmentation (or None) of a w x h image with the camera's field of view."""
         forward = cam.rotation[:, 2]
         up = -cam.rotation[:, 1]
         view = p.computeViewMatrix(cam.eye_m.tolist(), (cam.eye_m + forward).tolist(),
@@ -255,24 +297,8 @@ class HeadCamera:
         )
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3]
         buf = np.asarray(depth_buf, dtype=np.float32).reshape(h, w)
-        seg = np.asarray(seg, dtype=np.int32).reshape(h, w) if segmentation else None
-        near, far = CAMERA_NEAR_M, CAMERA_FAR_M
-        background = buf >= np.float32(1.0 - 1e-6)
-        depth = np.float32(far * near) / (np.float32(far) - np.float32(far - near) * buf)
-        if ss > 1:
-            size = (self.info.width_px, self.info.height_px)
-            rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
-            depth = depth[ss // 2 :: ss, ss // 2 :: ss]
-            background = background[ss // 2 :: ss, ss // 2 :: ss]
-            seg = seg[ss // 2 :: ss, ss // 2 :: ss] if seg is not None else None
-        if rng is not None and self.spec.depth_noise_k > 0.0:
-            depth = stereo_depth(depth, self.info.fx, self.spec.depth_noise_k, rng, near)
-        depth[background] = np.inf
-        if seg is None:
-            seg = np.full(depth.shape, -1, dtype=np.int32)
-        else:
-            seg = np.where(seg < 0, -1, seg & ((1 << 24) - 1))
-        return Frame(np.ascontiguousarray(rgb), np.ascontiguousarray(depth), seg, cam)
+        seg_px = np.asarray(seg, dtype=np.int32).reshape(h, w) if segmentation else None
+        return rgb, buf, seg_px
 
 
 class Odometry:

@@ -154,7 +154,8 @@ def parse_mission(data: Mapping[str, Any], source: str = "",
     s = m.sensors
     sensors = Sensors(LrfSpec(**_floats(s.lrf.model_dump())),
                       CameraSpec(**_floats(s.camera.model_dump(), ("width_px", "height_px",
-                                                                   "supersample"))),
+                                                                   "supersample",
+                                                                   "moving_subsample"))),
                       OdometrySpec(**_floats(s.odometry.model_dump())))
     given = m.planner.model_fields_set
     pd = m.planner.model_dump()

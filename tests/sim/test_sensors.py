@@ -110,13 +110,17 @@ def _class_mask(rgb, cls):
     return (dh <= 6) & (hsv[..., 1] >= 60) & (hsv[..., 2] >= 40)
 
 
-def test_look_around_sees_all_classes_at_true_bearings(fig10_world, fig10):
+@pytest.mark.parametrize("subsample", [1, 2])
+def test_look_around_sees_all_classes_at_true_bearings(fig10_world, fig10, subsample):
+    """Every class's blob at its true bearing, in full frames and in those drawn at half
+    size and scaled up (robot_io's frames on the move)."""
     world, robot = fig10_world
     info = robot.camera_info()
     seen = {}
     for pan_deg in range(-90, 91, 30):
         pan = math.radians(pan_deg)
-        frame = robot.render_frame(pan_rad=pan)
+        frame = robot.render_frame(pan_rad=pan, subsample=subsample)
+        assert frame.rgb.shape == (info.height_px, info.width_px, 3)
         for o in world.object_poses():
             mask = _class_mask(frame.rgb, o.class_name)
             n, labels, stats, cents = cv2.connectedComponentsWithStats(mask.astype(np.uint8))
@@ -229,3 +233,38 @@ def test_a_scan_cast_on_several_threads_has_the_same_ranges(fig10_world, monkeyp
     single = [robot.lrf.true_ranges(q) for q in poses]
     assert sensors.LRF_RAY_THREADS == 1 and all(
         np.array_equal(a, b) for a, b in zip(threaded, single, strict=True))
+
+
+def test_a_subsampled_frame_is_the_full_frame_at_half_detail(fig10_world):
+    """A frame drawn at 1/2 and scaled up keeps the camera's size, the objects' pixels and
+    metric depth: same segmentation almost everywhere, depth within noise of the full
+    frame's, each value a depth the half-size camera saw (2x2 blocks), noise model kept."""
+    world, robot = fig10_world
+    k = world.scenario.sensors.camera.depth_noise_k
+    poses = [(2.0, 2.75, 0.0), (4.5, 3.0, 2.4)]
+    for obj in world.object_poses():  # each object from 2 m, face-on
+        poses += [viewpoint_for_face(obj, f, 2.0)[0] for f in range(4)
+                  if robot.pose_problem(viewpoint_for_face(obj, f, 2.0)[0][:2]) is None][:1]
+    objects_seen = 0
+    for pose in poses:
+        full = robot.camera.render(pose, 0.0, None, rng=None)
+        half = robot.camera.render(pose, 0.0, None, rng=None, subsample=2)
+        assert half.rgb.shape == full.rgb.shape and half.rgb.dtype == np.uint8
+        assert half.depth_m.shape == full.depth_m.shape and half.depth_m.dtype == np.float32
+        d = half.depth_m
+        assert np.array_equal(d[0::2, 0::2], d[1::2, 1::2], equal_nan=True)
+        assert np.mean(half.segmentation == full.segmentation) > 0.98
+        for o in world.object_poses():
+            a, b = full.segmentation == o.body_id, half.segmentation == o.body_id
+            if a.sum() >= 200:
+                objects_seen += 1
+                assert (a & b).sum() / (a | b).sum() > 0.9, o.id
+        assert np.mean(np.isfinite(full.depth_m) == np.isfinite(d)) > 0.98
+        both = np.isfinite(full.depth_m) & np.isfinite(d)
+        assert float(np.median(np.abs(full.depth_m[both] - d[both]))) < 0.02
+        assert float(np.mean(np.abs(full.rgb.astype(int) - half.rgb.astype(int)))) < 3.0
+        noisy = robot.camera.render(pose, 0.0, None, np.random.default_rng(3), subsample=2)
+        fin = np.isfinite(d)
+        ratio = (noisy.depth_m[fin] - d[fin]) / (k * d[fin].astype(float) ** 2)
+        assert np.std(ratio[0::4]) == pytest.approx(1.0, rel=0.1)
+    assert objects_seen >= 3
