@@ -162,7 +162,9 @@ class SimRobot:
         self._rng_lrf, self._rng_depth = rng_lrf, rng_depth
         sensors = world.scenario.sensors
         self.lrf = Lrf(sensors.lrf, self.client)
-        self.camera = HeadCamera(sensors.camera, self.client)
+        # the boxes are drawn at full size in every frame (levels of detail: HeadCamera)
+        self.camera = HeadCamera(sensors.camera, self.client,
+                                 tuple(o.body_id for o in world.object_poses()))
         start = (spec.start_m[0], spec.start_m[1], spec.start_yaw_rad)
         self.pose: Pose2 = check_pose(start if start_pose is None else start_pose)
         self.odometry = Odometry(sensors.odometry, self.pose, rng_odom)
@@ -385,19 +387,17 @@ class SimRobot:
         return self.lrf.scan(self.pose if pose is None else pose, self._rng_lrf)
 
     def render_frame(self, pose: Pose2 | None = None, pan_rad: float | None = None,
-                     tilt_rad: float | None = None, segmentation: bool = True,
-                     subsample: int = 1) -> Frame:
+                     tilt_rad: float | None = None, segmentation: bool = True) -> Frame:
         """A full camera frame (rgb, noisy depth, segmentation unless not asked, camera
-        pose); ``subsample`` as :meth:`HeadCamera.render`'s."""
+        pose)."""
         return self.camera.render(self.pose if pose is None else pose,
                                   self.pan_rad if pan_rad is None else pan_rad, tilt_rad,
-                                  self._rng_depth, segmentation, subsample)
+                                  self._rng_depth, segmentation)
 
     def render(self, pose: Pose2 | None = None, pan_rad: float | None = None,
-               tilt_rad: float | None = None, subsample: int = 1
-               ) -> tuple[np.ndarray, np.ndarray]:
+               tilt_rad: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(rgb HxWx3 uint8, depth_m HxW float32) from the head camera (no segmentation)."""
-        f = self.render_frame(pose, pan_rad, tilt_rad, segmentation=False, subsample=subsample)
+        f = self.render_frame(pose, pan_rad, tilt_rad, segmentation=False)
         return f.rgb, f.depth_m
 
     def camera_info(self) -> CameraInfo:

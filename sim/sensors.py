@@ -23,6 +23,7 @@ Conventions (ROS-like, so robot_io can publish them unchanged):
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import cv2
@@ -206,12 +207,61 @@ def _nearest_index(n_src: int, n_dst: int) -> np.ndarray:
     return (np.arange(n_dst) * 2 + 1) * n_src // (2 * n_dst)
 
 
-class HeadCamera:
-    """The head camera rendered with TinyRenderer in a World's client."""
+DETAIL_MARGIN_PX = 16
+"""Full-size pixels drawn around a textured body's projection: perception's tests look past
+a blob's outline (occlusion ring 4 px, fragments within 6 px, the image border 2 px), and
+SIFT's keypoints near the face's edge see a few pixels beyond it."""
 
-    def __init__(self, spec: CameraSpec, client: int) -> None:
+DETAIL_MAX_FRACTION = 0.5
+"""Textured bodies covering more of the frame than this: one full-size draw instead. A
+TinyRenderer draw costs about 4.6 ms plus 62 ms per 640x480 frame's area drawn (an empty view
+vs a full one, ``benchmarks/sim.py``), so the background at half size (a quarter of the
+area) plus n crops is cheaper while the crops cover less than (46.5 - 4.6 n) / 62 of the
+frame: 0.68 for one crop, 0.53 for three."""
+
+Rect = tuple[int, int, int, int]  # u0, v0, u1, v1: pixel columns u0..u1-1, rows v0..v1-1
+
+
+def merge_rects(rects: list[Rect]) -> list[Rect]:
+    """Rectangles merged until none overlaps another (each merge: their bounding box), so no
+    pixel is drawn twice."""
+    out = list(rects)
+    merged = True
+    while merged:
+        merged = False
+        for i in range(len(out)):
+            for j in range(i + 1, len(out)):
+                a, b = out[i], out[j]
+                if a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]:
+                    out[i] = (min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]),
+                              max(a[3], b[3]))
+                    del out[j]
+                    merged = True
+                    break
+            if merged:
+                break
+    return out
+
+
+class HeadCamera:
+    """The head camera rendered with TinyRenderer in a World's client.
+
+    Given ``detail_bodies`` (the world's textured boxes, targets and distractors: all that
+    colour detection and SIFT look at) and ``spec.background_subsample`` n > 1 (and no
+    supersampling), a frame is drawn in levels of detail: the whole view at 1/n of the size,
+    scaled up (bilinear RGB, nearest depth and segmentation), then each of those bodies drawn
+    again at full size in its own crop of the frustum, which gives exactly the pixels of a
+    full-size draw there. Only the untextured, flat-coloured surfaces (walls, floor,
+    furniture; ``sim.world``'s colours) are drawn at 1/n, so a frame costs a fraction of a
+    full draw (TinyRenderer's cost is per pixel) and keeps the camera's size and intrinsics.
+    Without ``detail_bodies`` (None) every frame is drawn at full size.
+    """
+
+    def __init__(self, spec: CameraSpec, client: int,
+                 detail_bodies: Sequence[int] | None = None) -> None:
         self.spec = spec
         self.client = client
+        self.detail_bodies = None if detail_bodies is None else tuple(detail_bodies)
         w, h = spec.width_px, spec.height_px
         fx = (w / 2.0) / math.tan(math.radians(spec.hfov_deg) / 2.0)
         self.info = CameraInfo(w, h, fx, fx, (w - 1) / 2.0, (h - 1) / 2.0)
@@ -219,6 +269,7 @@ class HeadCamera:
             fov=math.degrees(self.info.vfov_rad), aspect=w / h, nearVal=CAMERA_NEAR_M,
             farVal=CAMERA_FAR_M, physicsClientId=client,
         )
+        self._top_m = CAMERA_NEAR_M * math.tan(self.info.vfov_rad / 2.0)  # at the near plane
 
     def pose(self, robot_pose: Pose2, pan_rad: float = 0.0, tilt_rad: float | None = None
              ) -> CameraPose:
@@ -238,24 +289,23 @@ class HeadCamera:
         return CameraPose(eye, np.stack([right, down, forward], axis=1))
 
     def render(self, robot_pose: Pose2, pan_rad: float = 0.0, tilt_rad: float | None = None,
-               rng: np.random.Generator | None = None, segmentation: bool = True,
-               subsample: int = 1) -> Frame:
-        """Render RGB + registered depth (noisy if rng is given) from the head camera.
+               rng: np.random.Generator | None = None, segmentation: bool = True) -> Frame:
+        """Render RGB + registered depth (noisy if rng is given) from the head camera, in
+        levels of detail when the spec asks (class docstring).
 
         ``segmentation`` False: no segmentation mask (``Frame.segmentation`` all -1): the
         renderer skips it and the RGB and depth are the same, a few ms less per frame (what
-        robot_io publishes has none). ``subsample`` n > 1: draw at 1/n of the width and
-        height (no supersampling), draw the depth noise there, and scale up to the camera's
-        size, bilinear for the RGB, nearest for depth and segmentation (no blend of a near
-        and a far surface): TinyRenderer's cost is per pixel, so such a frame costs about
-        n^2 times less, and it keeps the camera's size and intrinsics."""
+        robot_io publishes has none)."""
         cam = self.pose(robot_pose, pan_rad, tilt_rad)
         size = (self.info.width_px, self.info.height_px)
-        n = max(1, int(subsample))
-        ss = self.spec.supersample if n == 1 else 1
-        w, h = (size[0] * ss, size[1] * ss) if n == 1 else (max(1, size[0] // n),
-                                                             max(1, size[1] // n))
-        rgb, buf, seg = self._draw(cam, w, h, segmentation)
+        ss = self.spec.supersample
+        n = self.spec.background_subsample
+        lod = n > 1 and ss == 1 and self.detail_bodies is not None
+        rects = self.detail_rects(cam) if lod else None
+        if rects is None:
+            rgb, buf, seg = self._draw(cam, size[0] * ss, size[1] * ss, segmentation)
+        else:
+            rgb, buf, seg = self._draw_in_detail(cam, rects, n, segmentation)
         near, far = CAMERA_NEAR_M, CAMERA_FAR_M
         background = buf >= np.float32(1.0 - 1e-6)
         depth = np.float32(far * near) / (np.float32(far) - np.float32(far - near) * buf)
@@ -265,30 +315,84 @@ class HeadCamera:
             background = background[ss // 2 :: ss, ss // 2 :: ss]
             seg = seg[ss // 2 :: ss, ss // 2 :: ss] if seg is not None else None
         if rng is not None and self.spec.depth_noise_k > 0.0:
-            # the full camera's disparity model (its fx), sampled at the drawn pixels
             depth = stereo_depth(depth, self.info.fx, self.spec.depth_noise_k, rng, near)
         depth[background] = np.inf
-        if (w, h) != size and ss == 1:
-            rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_LINEAR)
-            rows, cols = _nearest_index(h, size[1]), _nearest_index(w, size[0])
-            depth = depth[rows[:, None], cols]
-            seg = seg[rows[:, None], cols] if seg is not None else None
         if seg is None:
             seg = np.full(depth.shape, -1, dtype=np.int32)
         else:
             seg = np.where(seg < 0, -1, seg & ((1 << 24) - 1))
         return Frame(np.ascontiguousarray(rgb), np.ascontiguousarray(depth), seg, cam)
 
-    def _draw(self, cam: CameraPose, w: int, h: int, segmentation: bool
+    def detail_rects(self, cam: CameraPose) -> list[Rect] | None:
+        """The frame's rectangles that hold a textured body (its axis-aligned bounding box
+        projected, plus ``DETAIL_MARGIN_PX``), merged; None when one full-size draw is the
+        better choice: a body reaches behind the near plane (its projection is unbounded)
+        or the rectangles cover more than ``DETAIL_MAX_FRACTION`` of the frame."""
+        w, h = self.info.width_px, self.info.height_px
+        rects: list[Rect] = []
+        for body in self.detail_bodies or ():
+            lo, hi = p.getAABB(body, physicsClientId=self.client)
+            corners = np.array([(x, y, z) for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                                for z in (lo[2], hi[2])])
+            uv, z = cam.project(self.info, corners)
+            if np.all(z <= CAMERA_NEAR_M):
+                continue  # behind the camera
+            if np.any(z <= CAMERA_NEAR_M):
+                return None
+            u0 = max(0, math.floor(float(uv[:, 0].min()) + 0.5) - DETAIL_MARGIN_PX)
+            v0 = max(0, math.floor(float(uv[:, 1].min()) + 0.5) - DETAIL_MARGIN_PX)
+            u1 = min(w, math.ceil(float(uv[:, 0].max()) + 0.5) + DETAIL_MARGIN_PX)
+            v1 = min(h, math.ceil(float(uv[:, 1].max()) + 0.5) + DETAIL_MARGIN_PX)
+            if u0 < u1 and v0 < v1:
+                rects.append((u0, v0, u1, v1))
+        rects = merge_rects(rects)
+        if sum((r[2] - r[0]) * (r[3] - r[1]) for r in rects) > DETAIL_MAX_FRACTION * w * h:
+            return None
+        return rects
+
+    def _draw_in_detail(self, cam: CameraPose, rects: list[Rect], n: int, segmentation: bool
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """The frame at 1/n scaled up, with each rectangle drawn again at full size."""
+        w, h = self.info.width_px, self.info.height_px
+        sw, sh = max(1, w // n), max(1, h // n)
+        rgb_s, buf_s, seg_s = self._draw(cam, sw, sh, segmentation)
+        rgb = cv2.resize(rgb_s, (w, h), interpolation=cv2.INTER_LINEAR)
+        rows, cols = _nearest_index(sh, h)[:, None], _nearest_index(sw, w)
+        buf = buf_s[rows, cols]
+        seg = seg_s[rows, cols] if seg_s is not None else None
+        for u0, v0, u1, v1 in rects:
+            crop_rgb, crop_buf, crop_seg = self._draw(cam, u1 - u0, v1 - v0, segmentation,
+                                                      self._crop_projection((u0, v0, u1, v1)))
+            rgb[v0:v1, u0:u1] = crop_rgb
+            buf[v0:v1, u0:u1] = crop_buf
+            if seg is not None and crop_seg is not None:
+                seg[v0:v1, u0:u1] = crop_seg
+        return rgb, buf, seg
+
+    def _crop_projection(self, rect: Rect) -> tuple[float, ...]:
+        """The projection of the frustum's part that shows pixels ``rect`` of the frame: a
+        draw of that size with it has a full-size draw's pixels there (tested)."""
+        u0, v0, u1, v1 = rect
+        w, h = self.info.width_px, self.info.height_px
+        top = self._top_m
+        right = top * w / h
+        return p.computeProjectionMatrix(
+            right * (2.0 * u0 / w - 1.0), right * (2.0 * u1 / w - 1.0),
+            top * (1.0 - 2.0 * v1 / h), top * (1.0 - 2.0 * v0 / h),
+            CAMERA_NEAR_M, CAMERA_FAR_M, physicsClientId=self.client)
+
+    def _draw(self, cam: CameraPose, w: int, h: int, segmentation: bool,
+              projection: tuple[float, ...] | None = None
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """TinyRenderer's RGB (h, w, 3) uint8, depth buffer (h, w) float32 and raw
-        segmentation (or None) of a w x h image with the camera's field of view."""
+        segmentation (or None) of a w x h image: the camera's whole field of view, or the
+        crop of it ``projection`` gives."""
         forward = cam.rotation[:, 2]
         up = -cam.rotation[:, 1]
         view = p.computeViewMatrix(cam.eye_m.tolist(), (cam.eye_m + forward).tolist(),
                                    up.tolist(), physicsClientId=self.client)
         _, _, rgba, depth_buf, seg = p.getCameraImage(
-            w, h, viewMatrix=view, projectionMatrix=self._proj, shadow=0,
+            w, h, viewMatrix=view, projectionMatrix=projection or self._proj, shadow=0,
             lightDirection=list(LIGHT_DIRECTION), lightAmbientCoeff=0.6,
             lightDiffuseCoeff=0.4, lightSpecularCoeff=0.0,
             renderer=p.ER_TINY_RENDERER,

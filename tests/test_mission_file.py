@@ -60,8 +60,9 @@ def _eis(*args: str) -> subprocess.CompletedProcess[str]:
     (["room", "outline_m"], [[0, 0], [0, 5], [7, 5]], "room.outline_m: must be counter"),
     (["sensors", "camera", "width_px"], 2.5, "sensors.camera.width_px: Input should be a "
                                              "valid integer"),
-    (["sensors", "camera", "moving_subsample"], 0, "sensors.camera.moving_subsample: Input "
-                                                   "should be greater than or equal to 1"),
+    (["sensors", "camera", "background_subsample"], 0, "sensors.camera.background_subsample: "
+                                                       "Input should be greater than or equal "
+                                                       "to 1"),
 ])
 def test_bad_mission_files_are_one_line_naming_the_key(tmp_path, path, value, expected):
     file = _write(tmp_path, with_key(_fig10(), path, value))

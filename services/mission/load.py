@@ -155,7 +155,7 @@ def parse_mission(data: Mapping[str, Any], source: str = "",
     sensors = Sensors(LrfSpec(**_floats(s.lrf.model_dump())),
                       CameraSpec(**_floats(s.camera.model_dump(), ("width_px", "height_px",
                                                                    "supersample",
-                                                                   "moving_subsample"))),
+                                                                   "background_subsample"))),
                       OdometrySpec(**_floats(s.odometry.model_dump())))
     given = m.planner.model_fields_set
     pd = m.planner.model_dump()

@@ -134,7 +134,7 @@ class Camera(Table):
     depth_noise_k: NonNegative = 0.005
     tilt_deg: Annotated[float, Field(ge=-80.0, le=80.0)] = -15.0
     supersample: Annotated[int, Field(ge=1, le=4)] = 1
-    moving_subsample: Annotated[int, Field(ge=1, le=8)] = 2
+    background_subsample: Annotated[int, Field(ge=1, le=8)] = 2
 
 
 class Odometry(Table):

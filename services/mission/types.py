@@ -87,7 +87,7 @@ class CameraSpec:
     depth_noise_k: float = 0.005
     tilt_deg: float = -15.0
     supersample: int = 1
-    moving_subsample: int = 2
+    background_subsample: int = 2
 
 
 @dataclass(frozen=True)

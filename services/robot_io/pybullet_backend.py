@@ -12,12 +12,6 @@ Actions (all in sim time, at the scenario's v_robot and yaw rate, steps of ``dt_
   image at each head pan (default straight ahead).
 
 Sensors also run while walking: the LRF at its rate, the camera at ``rate_walking_hz``.
-A frame taken on the move (walking or turning) is drawn at 1/``moving_subsample`` of the
-camera's width and height and scaled up to its size (``HeadCamera.render``): perception only
-looks for colour blobs in such frames (SIFT matches still frames), and TinyRenderer's cost is
-per pixel, so the default 2 makes them 4x cheaper (most of a mission's frames are of this
-kind: 23 of 36 in paper_fig10's soft-deadline run). Still frames (every capture) keep the full
-resolution.
 Every scan or image is preceded by a pose event of the same stamp. Localisation is perfect
 (map -> odom corrects the odometry's drift to the true pose): the paper's robot is localised,
 and the mapper and perception are tested against the simulator's ground truth.
@@ -99,7 +93,6 @@ class PyBulletBackend(Backend):
         self.laser = LaserMount(0.0, lrf.height_m)
         self._scan_period_s = 1.0 / lrf.rate_hz
         self._image_period_s = 1.0 / cam_spec.rate_walking_hz if cam_spec.rate_walking_hz else 0
-        self._moving_subsample = cam_spec.moving_subsample
         self._next_scan_s = 0.0
         self._next_image_s = 0.0
         self._last_t_s = -1.0
@@ -160,10 +153,8 @@ class PyBulletBackend(Backend):
             self._scan_period_s,
         )
 
-    def _image(self, stamp_ns: int, moving: bool = False) -> CameraEvent:
-        """A frame now; one taken on the move is drawn at 1/``moving_subsample`` of the size
-        (module docstring)."""
-        rgb, depth = self.robot.render(subsample=self._moving_subsample if moving else 1)
+    def _image(self, stamp_ns: int) -> CameraEvent:
+        rgb, depth = self.robot.render()
         depth = np.where(np.isfinite(depth), depth, np.nan).astype(np.float32)
         return CameraEvent(stamp_ns, rgb, depth, self.robot.pan_rad)
 
@@ -179,7 +170,7 @@ class PyBulletBackend(Backend):
             yield self._scan(pose_ev.stamp_ns)
         walking_image = state.moving and self._image_period_s and t >= self._next_image_s - 1e-9
         if capture or walking_image:
-            yield self._image(pose_ev.stamp_ns, moving=state.moving and not capture)
+            yield self._image(pose_ev.stamp_ns)
             self._next_image_s = t + (self._image_period_s or 0.0)
 
     def _run(

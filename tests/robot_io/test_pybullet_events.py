@@ -65,34 +65,3 @@ def test_frames_on_the_move_keep_the_walking_rate_after_a_capture() -> None:
     gaps = [images[k] - images[k - 1] for k in on_the_move]  # since the frame before, any
     assert min(gaps) >= period_ns - 1_000_000, gaps
 
-
-def _drawn_at_half_size(depth_m: np.ndarray) -> bool:
-    """Whether a frame's depth is made of 2x2 blocks (drawn at half size, scaled up): the
-    noisy depth of a full-size frame differs between neighbouring pixels."""
-    return bool(np.array_equal(depth_m[0::2, 0::2], depth_m[1::2, 1::2], equal_nan=True))
-
-
-def test_frames_on_the_move_are_drawn_smaller_still_frames_full_size() -> None:
-    """Frames taken walking or turning (colour blobs only) are drawn at 1/moving_subsample
-    and scaled up; every capture (look-around, observe, verify: SIFT-matched) is drawn at
-    the camera's full size. Both have the camera's size."""
-    backend = PyBulletBackend.from_scenario("paper_fig10")
-    cam = backend.scenario.sensors.camera
-    backend.close()
-    assert cam.moving_subsample == 2
-    events = _events([
-        Command(1, "look_around", pan_rad=(-0.6, 0.0, 0.6)),
-        Command(2, "move", path_xy_m=np.array([[1.6, 2.75], [3.2, 2.75], [3.2, 3.6]])),
-        Command(3, "observe", yaw_rad=0.3, pan_rad=(-0.7, 0.7)),
-        Command(4, "verify", yaw_rad=0.0, pan_rad=(0.0,)),
-    ])
-    moving = {e.stamp_ns for e in events if isinstance(e, PoseEvent) and e.velocity_m_s > 0}
-    frames = [e for e in events if isinstance(e, CameraEvent)]
-    on_the_move = [f for f in frames if f.stamp_ns in moving]
-    still = [f for f in frames if f.stamp_ns not in moving]
-    assert len(on_the_move) >= 2 and len(still) == 3 + 2 + 1
-    for f in frames:
-        assert f.rgb.shape == (cam.height_px, cam.width_px, 3)
-        assert f.depth_m.shape == (cam.height_px, cam.width_px)
-    assert all(_drawn_at_half_size(f.depth_m) for f in on_the_move)
-    assert not any(_drawn_at_half_size(f.depth_m) for f in still)

@@ -8,6 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
+from sim.sensors import DETAIL_MARGIN_PX, HeadCamera, merge_rects
 from sim.textures import CLASS_COLOURS, face_texture
 from sim.viewpoints import viewpoint_for_face
 
@@ -110,16 +111,17 @@ def _class_mask(rgb, cls):
     return (dh <= 6) & (hsv[..., 1] >= 60) & (hsv[..., 2] >= 40)
 
 
-@pytest.mark.parametrize("subsample", [1, 2])
-def test_look_around_sees_all_classes_at_true_bearings(fig10_world, fig10, subsample):
-    """Every class's blob at its true bearing, in full frames and in those drawn at half
-    size and scaled up (robot_io's frames on the move)."""
+@pytest.mark.parametrize("detail", [True, False])
+def test_look_around_sees_all_classes_at_true_bearings(fig10_world, fig10, detail):
+    """Every class's blob at its true bearing, in frames drawn in levels of detail (the
+    robot's camera) and in frames drawn whole at full size."""
     world, robot = fig10_world
     info = robot.camera_info()
+    camera = robot.camera if detail else HeadCamera(robot.camera.spec, world.client)
     seen = {}
     for pan_deg in range(-90, 91, 30):
         pan = math.radians(pan_deg)
-        frame = robot.render_frame(pan_rad=pan, subsample=subsample)
+        frame = camera.render(robot.pose, pan, None, np.random.default_rng(pan_deg + 90))
         assert frame.rgb.shape == (info.height_px, info.width_px, 3)
         for o in world.object_poses():
             mask = _class_mask(frame.rgb, o.class_name)
@@ -235,36 +237,74 @@ def test_a_scan_cast_on_several_threads_has_the_same_ranges(fig10_world, monkeyp
         np.array_equal(a, b) for a, b in zip(threaded, single, strict=True))
 
 
-def test_a_subsampled_frame_is_the_full_frame_at_half_detail(fig10_world):
-    """A frame drawn at 1/2 and scaled up keeps the camera's size, the objects' pixels and
-    metric depth: same segmentation almost everywhere, depth within noise of the full
-    frame's, each value a depth the half-size camera saw (2x2 blocks), noise model kept."""
+
+def _views(world, robot):
+    """Poses that see the room, and each box from 1 m and 2.5 m."""
+    poses = [robot.pose, (3.0, 3.0, 2.5), (6.0, 2.5, -2.0), (4.0, 4.0, 0.0)]
+    for obj in world.object_poses():
+        for dist_m in (1.0, 2.5):
+            free = [viewpoint_for_face(obj, f, dist_m)[0] for f in range(4)]
+            poses += [q for q in free if robot.pose_problem(q[:2]) is None][:1]
+    return [(q, pan) for q in poses for pan in (0.0, 0.5, -0.5)]
+
+
+def test_levels_of_detail_keep_the_boxes_pixels(fig10_world):
+    """A frame drawn in levels of detail has the full-size frame's pixels on every box (up
+    to a texel's rounding at a few pixels) and its depth there; only the flat-coloured
+    surfaces around them were drawn at half size (2x2 blocks of depth), which changes the
+    picture by less than a grey level on average."""
     world, robot = fig10_world
+    boxes = [o.body_id for o in world.object_poses()]
+    assert robot.camera.detail_bodies == tuple(boxes)
+    assert robot.camera.spec.background_subsample == 2
+    full_camera = HeadCamera(robot.camera.spec, world.client)
+    in_detail = 0
+    for pose, pan in _views(world, robot):
+        lod, full = robot.camera.render(pose, pan), full_camera.render(pose, pan)
+        rects = robot.camera.detail_rects(robot.camera.pose(pose, pan))
+        on_box = np.isin(full.segmentation, boxes)
+        assert np.array_equal(lod.segmentation[on_box], full.segmentation[on_box])
+        differ = np.any(lod.rgb != full.rgb, axis=2)
+        assert differ[on_box].sum() <= max(30, 0.001 * on_box.sum())
+        # the depth buffer to a float32 ulp (1e-5 m per ulp at 4 m; stereo steps are cm)
+        assert np.allclose(lod.depth_m[on_box], full.depth_m[on_box], rtol=1e-4, atol=1e-4)
+        assert float(np.mean(np.abs(lod.rgb.astype(int) - full.rgb.astype(int)))) < 1.0
+        assert np.mean(lod.segmentation == full.segmentation) > 0.98
+        if rects is None:  # drawn whole: a box reaching behind the camera or filling it
+            assert np.array_equal(lod.rgb, full.rgb)
+            continue
+        in_detail += 1
+        outside = np.ones(on_box.shape, dtype=bool)
+        for u0, v0, u1, v1 in rects:
+            outside[v0:v1, u0:u1] = False
+            assert (u1 - u0) * (v1 - v0) > 0
+        assert not (on_box & outside).any()  # every box pixel was drawn at full size
+        d = lod.depth_m
+        block = (outside[0::2, 0::2] & outside[1::2, 1::2] & outside[0::2, 1::2]
+                 & outside[1::2, 0::2])  # 2x2 blocks wholly drawn at half size
+        assert block.mean() > 0.3
+        assert np.array_equal(d[0::2, 0::2][block], d[1::2, 1::2][block])
+        assert np.array_equal(d[0::2, 0::2][block], d[1::2, 0::2][block])
+    assert in_detail >= 10
+
+
+def test_levels_of_detail_keep_the_depth_noise_model(fig10_world):
+    world, robot = fig10_world
+    pose = (2.0, 2.75, 0.0)
+    clean = robot.camera.render(pose, 0.0, None, rng=None).depth_m
+    noisy = robot.render(pose=pose, pan_rad=0.0)[1]
+    fin = np.isfinite(clean)
+    assert np.array_equal(fin, np.isfinite(noisy))
     k = world.scenario.sensors.camera.depth_noise_k
-    poses = [(2.0, 2.75, 0.0), (4.5, 3.0, 2.4)]
-    for obj in world.object_poses():  # each object from 2 m, face-on
-        poses += [viewpoint_for_face(obj, f, 2.0)[0] for f in range(4)
-                  if robot.pose_problem(viewpoint_for_face(obj, f, 2.0)[0][:2]) is None][:1]
-    objects_seen = 0
-    for pose in poses:
-        full = robot.camera.render(pose, 0.0, None, rng=None)
-        half = robot.camera.render(pose, 0.0, None, rng=None, subsample=2)
-        assert half.rgb.shape == full.rgb.shape and half.rgb.dtype == np.uint8
-        assert half.depth_m.shape == full.depth_m.shape and half.depth_m.dtype == np.float32
-        d = half.depth_m
-        assert np.array_equal(d[0::2, 0::2], d[1::2, 1::2], equal_nan=True)
-        assert np.mean(half.segmentation == full.segmentation) > 0.98
-        for o in world.object_poses():
-            a, b = full.segmentation == o.body_id, half.segmentation == o.body_id
-            if a.sum() >= 200:
-                objects_seen += 1
-                assert (a & b).sum() / (a | b).sum() > 0.9, o.id
-        assert np.mean(np.isfinite(full.depth_m) == np.isfinite(d)) > 0.98
-        both = np.isfinite(full.depth_m) & np.isfinite(d)
-        assert float(np.median(np.abs(full.depth_m[both] - d[both]))) < 0.02
-        assert float(np.mean(np.abs(full.rgb.astype(int) - half.rgb.astype(int)))) < 3.0
-        noisy = robot.camera.render(pose, 0.0, None, np.random.default_rng(3), subsample=2)
-        fin = np.isfinite(d)
-        ratio = (noisy.depth_m[fin] - d[fin]) / (k * d[fin].astype(float) ** 2)
-        assert np.std(ratio[0::4]) == pytest.approx(1.0, rel=0.1)
-    assert objects_seen >= 3
+    ratio = (noisy[fin] - clean[fin]) / (k * clean[fin].astype(float) ** 2)
+    assert np.std(ratio) == pytest.approx(1.0, rel=0.05)
+
+
+def test_detail_rectangles_merge_until_none_overlaps():
+    assert merge_rects([]) == []
+    assert merge_rects([(0, 0, 10, 10), (20, 20, 30, 30)]) == [(0, 0, 10, 10), (20, 20, 30, 30)]
+    assert merge_rects([(0, 0, 10, 10), (5, 5, 15, 15)]) == [(0, 0, 15, 15)]
+    assert merge_rects([(10, 0, 20, 10), (0, 0, 10, 10)]) == [(10, 0, 20, 10), (0, 0, 10, 10)]
+    # a merge can make the result overlap a third one
+    assert merge_rects([(0, 0, 10, 10), (8, 0, 20, 10), (18, 0, 30, 10)]) == [(0, 0, 30, 10)]
+    assert DETAIL_MARGIN_PX > 0
