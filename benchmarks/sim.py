@@ -5,7 +5,10 @@ Run:  python benchmarks/sim.py [--scenario paper_fig10] [--repeats 20] [--walk-s
 
 Prints the median scan time (1081 beams), the median render time (raw getCameraImage and the
 full SimRobot.render with depth conversion and noise), the render time with the floor as one
-box against the tiles the world draws it in, and the real-time factor (sim seconds
+box against the tiles the world draws it in, the mean draw in levels of detail (the
+robot's camera: ``sim.sensors.HeadCamera``) against a whole full-size draw over views of
+the room and of each box, with an empty view's draw (a draw's fixed cost), and the real-time
+factor (sim seconds
 per wall second) of a scripted walk with the LRF at its rate (10 Hz) and the camera at its
 walking rate (1 Hz). Wall-clock timing lives only here, never in sim/.
 """
@@ -124,6 +127,28 @@ def _floor_box_vs_tiles_ms(scenario, repeats: int) -> tuple[float, float, int]:
     return statistics.median(times[boxed]), statistics.median(times[tiled]), differ
 
 
+def _detail_vs_full_ms(world: World, robot: SimRobot, cam_spec) -> tuple[float, float, int]:
+    """Mean ms of the robot's camera (levels of detail) and of a full-size camera over views
+    of the room and of each box from 1 and 2.5 m, three head pans each, and the views."""
+    from sim.sensors import HeadCamera
+    from sim.viewpoints import viewpoint_for_face
+
+    full = HeadCamera(cam_spec, world.client)
+    poses = [robot.pose, (3.0, 3.0, 2.5), (6.0, 2.5, -2.0), (4.0, 4.0, 0.0)]
+    for obj in world.object_poses():
+        for dist_m in (1.0, 2.5):
+            free = [viewpoint_for_face(obj, f, dist_m)[0] for f in range(4)]
+            poses += [q for q in free if robot.pose_problem(q[:2]) is None][:1]
+    views = [(q, pan) for q in poses for pan in (0.0, 0.5, -0.5)]
+    times: dict[str, list[float]] = {"detail": [], "full": []}
+    for q, pan in views:
+        for name, camera in (("detail", robot.camera), ("full", full)):
+            t0 = time.perf_counter()
+            camera.render(q, pan, segmentation=False)
+            times[name].append((time.perf_counter() - t0) * 1e3)
+    return statistics.mean(times["detail"]), statistics.mean(times["full"]), len(views)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="paper_fig10")
@@ -158,6 +183,16 @@ def main() -> None:
         )
         render_ms = _median_ms(robot.render, max(5, args.repeats // 2))
         box_ms, tiles_ms, floor_differ = _floor_box_vs_tiles_ms(scenario, args.repeats)
+        detail_ms, full_ms, n_views = _detail_vs_full_ms(world, robot, cam)
+        sky = p.computeViewMatrix([0, 0, 50], [0, 0, 51], [1, 0, 0], physicsClientId=world.client)
+        empty_ms = _median_ms(
+            lambda: p.getCameraImage(cam.width_px, cam.height_px, sky, robot.camera._proj,
+                                     shadow=0, lightDirection=[0.4, 0.3, 1.0],
+                                     renderer=p.ER_TINY_RENDERER,
+                                     flags=p.ER_NO_SEGMENTATION_MASK,
+                                     physicsClientId=world.client),
+            max(5, args.repeats // 2),
+        )
 
         # scripted walk, sensors at their rates, until walk_s of sim time
         n_scans = n_frames = 0
@@ -196,6 +231,10 @@ def main() -> None:
     print(f"floor drawn first as one box {box_ms:.1f} ms per frame, last in tiles of "
           f"{FLOOR_TILE_M:g} m {tiles_ms:.1f} ms ({box_ms / tiles_ms:.2f}x); "
           f"{floor_differ} rgb pixels differ")
+    print(f"levels of detail (background at 1/{cam.background_subsample}, boxes at full size): "
+          f"{detail_ms:.1f} ms per frame against {full_ms:.1f} ms drawn whole "
+          f"({full_ms / detail_ms:.2f}x), mean of {n_views} views; an empty view "
+          f"{empty_ms:.1f} ms")
     print(f"walk: {sim_s:.1f} sim s with {n_scans} scans ({lrf.rate_hz:g} Hz) and {n_frames} "
           f"frames ({cam.rate_walking_hz:g} Hz) in {wall_s:.2f} wall s -> "
           f"real-time factor {sim_s / wall_s:.1f}x")

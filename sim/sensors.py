@@ -215,7 +215,7 @@ SIFT's keypoints near the face's edge see a few pixels beyond it."""
 DETAIL_MAX_FRACTION = 0.5
 """Textured bodies covering more of the frame than this: one full-size draw instead. A
 TinyRenderer draw costs about 4.6 ms plus 62 ms per 640x480 frame's area drawn (an empty view
-vs a full one, ``benchmarks/sim.py``), so the background at half size (a quarter of the
+vs a full one: ``python benchmarks/sim.py``), so the background at half size (a quarter of the
 area) plus n crops is cheaper while the crops cover less than (46.5 - 4.6 n) / 62 of the
 frame: 0.68 for one crop, 0.53 for three."""
 
@@ -250,10 +250,11 @@ class HeadCamera:
     colour detection and SIFT look at) and ``spec.background_subsample`` n > 1 (and no
     supersampling), a frame is drawn in levels of detail: the whole view at 1/n of the size,
     scaled up (bilinear RGB, nearest depth and segmentation), then each of those bodies drawn
-    again at full size in its own crop of the frustum, which gives exactly the pixels of a
-    full-size draw there. Only the untextured, flat-coloured surfaces (walls, floor,
-    furniture; ``sim.world``'s colours) are drawn at 1/n, so a frame costs a fraction of a
-    full draw (TinyRenderer's cost is per pixel) and keeps the camera's size and intrinsics.
+    again at full size in its own crop of the frustum, which gives a full-size draw's pixels
+    there (up to a texel's rounding at a few pixels in 10^4: tested). Only the untextured,
+    flat-coloured surfaces (walls, floor, furniture; ``sim.world``'s colours) are drawn at
+    1/n, so a frame costs a fraction of a full draw (TinyRenderer's cost is per pixel) and
+    keeps the camera's size and intrinsics.
     Without ``detail_bodies`` (None) every frame is drawn at full size.
     """
 
