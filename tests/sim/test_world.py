@@ -7,6 +7,7 @@ import pybullet as p
 import pytest
 
 from sim import geometry as geo
+from sim.sensors import HeadCamera
 from sim.world import (
     FLOOR_RGBA,
     OCC_FREE,
@@ -102,7 +103,9 @@ def test_tiled_floor_renders_where_the_plane_is(fig10_world):
     """Pixels below the walls' foot are floor: its colour, and the depth of the z = 0 plane
     along each pixel's ray (the tiles leave no gap and no seam)."""
     world, robot = fig10_world
-    cam = robot.camera  # render() without an rng: depth straight from the depth buffer
+    # drawn whole at full size (the robot's camera draws the floor at half size: a pixel's
+    # depth is then its block's) and without an rng: depth straight from the depth buffer
+    cam = HeadCamera(robot.camera.spec, world.client)
     pose = (1.5, 1.5, 0.6)  # looking across the room from near a corner
     f = cam.render(pose)
     h, w = f.depth_m.shape
