@@ -191,6 +191,7 @@ def test_face_texture_sharp_at_one_metre(fig10_world, oid):
 
 
 def test_depth_noise_model(fig10_world):
+    """The robot's frames (levels of detail) carry the stereo noise model on every pixel."""
     world, robot = fig10_world
     pose = (2.0, 2.75, 0.0)
     clean = robot.camera.render(pose, 0.0, None, rng=None).depth_m
@@ -286,18 +287,6 @@ def test_levels_of_detail_keep_the_boxes_pixels(fig10_world):
         assert np.array_equal(d[0::2, 0::2][block], d[1::2, 1::2][block])
         assert np.array_equal(d[0::2, 0::2][block], d[1::2, 0::2][block])
     assert in_detail >= 10
-
-
-def test_levels_of_detail_keep_the_depth_noise_model(fig10_world):
-    world, robot = fig10_world
-    pose = (2.0, 2.75, 0.0)
-    clean = robot.camera.render(pose, 0.0, None, rng=None).depth_m
-    noisy = robot.render(pose=pose, pan_rad=0.0)[1]
-    fin = np.isfinite(clean)
-    assert np.array_equal(fin, np.isfinite(noisy))
-    k = world.scenario.sensors.camera.depth_noise_k
-    ratio = (noisy[fin] - clean[fin]) / (k * clean[fin].astype(float) ** 2)
-    assert np.std(ratio) == pytest.approx(1.0, rel=0.05)
 
 
 def test_detail_rectangles_merge_until_none_overlaps():
