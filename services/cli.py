@@ -15,7 +15,6 @@ import threading
 from pathlib import Path
 from typing import NoReturn
 
-from services.bus.ros_graph import DistroError
 from services.bus.schema import OPTIONAL_SERVICES, SERVICES
 from services.launch.processes import die_with_parent
 
@@ -88,8 +87,14 @@ def _run(module_name: str, argv: list[str]) -> int:
     module = importlib.import_module(module_name)
     try:
         return int(module.main(argv) or 0)
-    except DistroError as exc:  # EIS_ROS_DISTRO names what the bus cannot speak: one line
-        print(f"eis: {exc}", file=sys.stderr)
+    except ValueError as exc:
+        # imported here, not at the top: the bus's modules (numpy, rosbags: ~0.1 s) would
+        # otherwise load before `eis up` starts its fork server; whoever raised it has them
+        from services.bus.ros_graph import DistroError
+
+        if not isinstance(exc, DistroError):
+            raise
+        print(f"eis: {exc}", file=sys.stderr)  # EIS_ROS_DISTRO names what the bus cannot speak
         return 2
 
 
