@@ -243,6 +243,10 @@ def merge_rects(rects: list[Rect]) -> list[Rect]:
     return out
 
 
+_BOX_EDGES = tuple((i, i ^ bit) for i in range(8) for bit in (1, 2, 4) if not i & bit)
+"""The 12 edges of a box whose corners are numbered by their (x, y, z) bits (4, 2, 1)."""
+
+
 class HeadCamera:
     """The head camera rendered with TinyRenderer in a World's client.
 
@@ -325,31 +329,53 @@ class HeadCamera:
         return Frame(np.ascontiguousarray(rgb), np.ascontiguousarray(depth), seg, cam)
 
     def detail_rects(self, cam: CameraPose) -> list[Rect] | None:
-        """The frame's rectangles that hold a textured body (its axis-aligned bounding box
-        projected, plus ``DETAIL_MARGIN_PX``), merged; None when one full-size draw is the
-        better choice: a body reaches behind the near plane (its projection is unbounded)
-        or the rectangles cover more than ``DETAIL_MAX_FRACTION`` of the frame."""
+        """The frame's rectangles that hold a textured body (:meth:`box_rect`), merged; None
+        when one full-size draw is the better choice: they cover more than
+        ``DETAIL_MAX_FRACTION`` of the frame."""
         w, h = self.info.width_px, self.info.height_px
         rects: list[Rect] = []
         for body in self.detail_bodies or ():
             lo, hi = p.getAABB(body, physicsClientId=self.client)
-            corners = np.array([(x, y, z) for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
-                                for z in (lo[2], hi[2])])
-            uv, z = cam.project(self.info, corners)
-            if np.all(z <= CAMERA_NEAR_M):
-                continue  # behind the camera
-            if np.any(z <= CAMERA_NEAR_M):
-                return None
-            u0 = max(0, math.floor(float(uv[:, 0].min()) + 0.5) - DETAIL_MARGIN_PX)
-            v0 = max(0, math.floor(float(uv[:, 1].min()) + 0.5) - DETAIL_MARGIN_PX)
-            u1 = min(w, math.ceil(float(uv[:, 0].max()) + 0.5) + DETAIL_MARGIN_PX)
-            v1 = min(h, math.ceil(float(uv[:, 1].max()) + 0.5) + DETAIL_MARGIN_PX)
-            if u0 < u1 and v0 < v1:
-                rects.append((u0, v0, u1, v1))
+            rect = self.box_rect(cam, np.asarray(lo, dtype=float), np.asarray(hi, dtype=float))
+            if rect is not None:
+                rects.append(rect)
         rects = merge_rects(rects)
         if sum((r[2] - r[0]) * (r[3] - r[1]) for r in rects) > DETAIL_MAX_FRACTION * w * h:
             return None
         return rects
+
+    def box_rect(self, cam: CameraPose, lo_m: np.ndarray, hi_m: np.ndarray) -> Rect | None:
+        """The pixels (plus ``DETAIL_MARGIN_PX``) where an axis-aligned box ``lo..hi`` can
+        appear, or None if nowhere: the box is culled when all its corners lie outside one
+        side of the frustum (behind the near plane, or beyond an image edge); where it
+        crosses the near plane, its edges are cut there, so the part in front of the camera
+        is what is projected (a box beside the robot, half behind the camera, is not seen)."""
+        info = self.info
+        w, h = info.width_px, info.height_px
+        corners = np.array([(x, y, z) for x in (lo_m[0], hi_m[0]) for y in (lo_m[1], hi_m[1])
+                            for z in (lo_m[2], hi_m[2])])
+        c = (corners - cam.eye_m) @ cam.rotation  # camera frame: x right, y down, z ahead
+        x, y, z = c[:, 0], c[:, 1], c[:, 2]
+        sides = (info.fx * x + (info.cx + 0.5) * z, (w - 0.5 - info.cx) * z - info.fx * x,
+                 info.fy * y + (info.cy + 0.5) * z, (h - 0.5 - info.cy) * z - info.fy * y,
+                 z - CAMERA_NEAR_M)  # >= 0 inside each half-space of the frustum
+        if any(np.all(side < 0) for side in sides):
+            return None
+        front = z > CAMERA_NEAR_M
+        pts = [c[front]]
+        for i, j in _BOX_EDGES:  # cut the edges that cross the near plane
+            if front[i] != front[j]:
+                t = (CAMERA_NEAR_M - z[i]) / (z[j] - z[i])
+                pts.append((c[i] + t * (c[j] - c[i]))[None])
+        q = np.concatenate(pts)
+        zq = np.maximum(q[:, 2], CAMERA_NEAR_M)
+        u = info.fx * q[:, 0] / zq + info.cx
+        v = info.fy * q[:, 1] / zq + info.cy
+        u0 = max(0, math.floor(float(u.min()) + 0.5) - DETAIL_MARGIN_PX)
+        v0 = max(0, math.floor(float(v.min()) + 0.5) - DETAIL_MARGIN_PX)
+        u1 = min(w, math.ceil(float(u.max()) + 0.5) + DETAIL_MARGIN_PX)
+        v1 = min(h, math.ceil(float(v.max()) + 0.5) + DETAIL_MARGIN_PX)
+        return (u0, v0, u1, v1) if u0 < u1 and v0 < v1 else None
 
     def _draw_in_detail(self, cam: CameraPose, rects: list[Rect], n: int, segmentation: bool
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:

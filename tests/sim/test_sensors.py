@@ -297,3 +297,59 @@ def test_detail_rectangles_merge_until_none_overlaps():
     # a merge can make the result overlap a third one
     assert merge_rects([(0, 0, 10, 10), (8, 0, 20, 10), (18, 0, 30, 10)]) == [(0, 0, 30, 10)]
     assert DETAIL_MARGIN_PX > 0
+
+
+def test_a_box_is_drawn_in_detail_where_it_can_appear(fig10_world):
+    """box_rect: None for a box behind the camera, or beside it (half behind the camera
+    plane, outside the field of view: once a reason to draw the whole frame); a rectangle
+    holding the projection of a box in view, and of the part in front of the near plane of
+    a box that reaches behind it."""
+    world, robot = fig10_world
+    cam = robot.camera
+    pose = cam.pose((2.0, 2.75, 0.0), 0.0, 0.0)  # eye at x 2.12, looking along +x, level
+    eye = pose.eye_m
+
+    def box(dx, dy, dz, half=0.2):
+        c = eye + np.array([dx, dy, dz])
+        return cam.box_rect(pose, c - half, c + half)
+
+    assert box(-2.0, 0.0, 0.0) is None  # behind
+    assert box(0.0, 2.0, 0.0) is None  # beside, straddling the camera plane
+    assert box(0.1, -3.0, 0.0) is None  # ahead of the camera plane, out of view on the right
+    u0, v0, u1, v1 = box(2.0, 0.0, 0.0)  # straight ahead, 2 m: about 0.4 * 554 / 2 px wide
+    info = cam.info
+    assert u0 < info.cx < u1 and v0 < info.cy < v1
+    assert 100 + 2 * DETAIL_MARGIN_PX <= u1 - u0 <= 130 + 2 * DETAIL_MARGIN_PX
+    near = box(0.0, 0.0, 0.0, half=0.3)  # around the eye: the whole frame
+    assert near == (0, 0, info.width_px, info.height_px)
+
+
+@pytest.mark.parametrize("seed", [7003, 1234])
+def test_levels_of_detail_on_generated_rooms(seed):
+    """Random views of generated rooms: the boxes' pixels are the full-size frame's, and a
+    frame is rarely drawn whole (only when boxes fill half of it)."""
+    from sim.random_room import generate_room
+    from sim.robot import SimRobot
+    from sim.world import World
+
+    scenario = generate_room(seed)
+    rng = np.random.default_rng(seed)
+    with World(scenario) as world:
+        robot = SimRobot(world, np.random.default_rng(0))
+        full_camera = HeadCamera(robot.camera.spec, world.client)
+        boxes = [o.body_id for o in world.object_poses()]
+        outline = np.asarray(scenario.room.outline_m)
+        lo, hi = outline.min(axis=0), outline.max(axis=0)
+        views = whole = 0
+        while views < 12:
+            q = (*rng.uniform(lo, hi), float(rng.uniform(-np.pi, np.pi)))
+            if robot.pose_problem(q[:2]) is not None:
+                continue
+            views += 1
+            lod, full = robot.camera.render(q), full_camera.render(q)
+            whole += robot.camera.detail_rects(robot.camera.pose(q)) is None
+            on_box = np.isin(full.segmentation, boxes)
+            assert np.array_equal(lod.segmentation[on_box], full.segmentation[on_box])
+            differ = np.any(lod.rgb != full.rgb, axis=2)
+            assert differ[on_box].sum() <= max(30, 0.001 * on_box.sum())
+        assert whole <= 2
