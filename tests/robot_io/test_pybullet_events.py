@@ -64,4 +64,3 @@ def test_frames_on_the_move_keep_the_walking_rate_after_a_capture() -> None:
     assert len(images) >= 1 + 3 + 2 + 2 and len(on_the_move) >= 2
     gaps = [images[k] - images[k - 1] for k in on_the_move]  # since the frame before, any
     assert min(gaps) >= period_ns - 1_000_000, gaps
-
