@@ -1,16 +1,16 @@
 """A fork server for ``eis up``: the services' imports paid once, each service a fork of it.
 
-Every service process of a local stack imports NumPy, SciPy, OpenCV, Zenoh, pydantic,
-matplotlib's path module and the message type store before it does anything: about a CPU
-second each, five times over on two cores, which is most of ``eis up``'s start-up (and of each
-restart of a crashed service). A :class:`Zygote` is :mod:`multiprocessing`'s fork server (a
-clean process that has only imported modules: no thread, no Zenoh session) preloaded with the
-services' node modules (:func:`preload_modules`); :meth:`Zygote.start` forks it into one
-service: its own session (process group), its stdout and stderr on a pipe to the launcher,
-the environment it was given, ``ps`` showing the command line it would have had as a fresh
-``python -m services.cli ...`` (``setproctitle``), then ``services.cli.main(argv)``. What
-that child then does is exactly what the fresh interpreter would do: the modules it finds
-loaded are the ones it would import, and nothing in them reads the environment at import.
+Every service process of a local stack imports NumPy, SciPy, OpenCV, Zenoh, pydantic and the
+message type store before it does anything: about a CPU second each, five times over on two
+cores, which is most of ``eis up``'s start-up (and of each restart of a crashed service). A
+:class:`Zygote` is :mod:`multiprocessing`'s fork server (a clean process that has only imported
+modules: no thread, no Zenoh session) preloaded with the services' node modules
+(:func:`preload_modules`); :meth:`Zygote.start` forks it into one service: its own session
+(process group), its stdout and stderr on a pipe to the launcher, the environment it was given,
+``ps`` showing the command line it would have had as a fresh ``python -m services.cli ...``
+(``setproctitle``), then ``services.cli.main(argv)``. What that child then does is exactly what
+the fresh interpreter would do: the modules it finds loaded are the ones it would import, and
+nothing in them reads the environment at import.
 
 The simulator (``sim``, PyBullet) is preloaded only for the PyBullet backend: with a real
 robot no process of the stack loads it (``tests/robot_io/test_ros2_mission.py``).
@@ -109,8 +109,8 @@ class Zygote:
         time, and that of the services it reaped, then counts as the launcher's children's.
 
         The server is killed rather than asked to exit: it holds nothing to save, and its
-        normal exit tears down every module it preloaded (NumPy, SciPy, OpenCV, PyBullet,
-        matplotlib), 0.2-0.25 s of the launcher's shutdown (measured) for nothing."""
+        normal exit tears down every module it preloaded (NumPy, SciPy, OpenCV, PyBullet),
+        0.2-0.25 s of the launcher's shutdown (measured) for nothing."""
         server = multiprocessing.forkserver._forkserver
         pid = getattr(server, "_forkserver_pid", None)
         if pid is not None:  # our unreaped child: the pid cannot have been reused

@@ -5,7 +5,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from matplotlib.path import Path
 
 from .grid_map import GridGeometry, MapFormatError
 
@@ -25,8 +24,7 @@ def polygon_mask(geometry: GridGeometry,
     """Bool ``(height, width)``: cells whose centre lies inside the polygon."""
     poly = as_polygon(polygon_m)
     xs, ys = geometry.centre_grids()
-    inside = Path(poly).contains_points(np.column_stack([xs.ravel(), ys.ravel()]))
-    return inside.reshape(geometry.shape)
+    return _crossings_inside(poly, xs.ravel(), ys.ravel()).reshape(geometry.shape)
 
 
 def points_in_polygon(points_m: np.ndarray,
@@ -36,5 +34,22 @@ def points_in_polygon(points_m: np.ndarray,
     finite = np.all(np.isfinite(pts), axis=1)
     out = np.zeros(pts.shape[0], dtype=bool)
     if finite.any():
-        out[finite] = Path(as_polygon(polygon_m)).contains_points(pts[finite])
+        out[finite] = _crossings_inside(as_polygon(polygon_m), pts[finite, 0], pts[finite, 1])
     return out
+
+
+def _crossings_inside(poly: np.ndarray, tx: np.ndarray, ty: np.ndarray) -> np.ndarray:
+    """Even-odd crossing test of points ``(tx, ty)`` against the closed polygon ``poly``:
+    the rule (and the float expression) of matplotlib's ``Path.contains_points`` at radius 0
+    (``point_in_path_impl`` in its ``_path.h``), so a point on an edge falls the same way.
+    NumPy instead of matplotlib: importing matplotlib for this cost every service 0.15 s of
+    start-up."""
+    inside = np.zeros(tx.shape, dtype=bool)
+    x0, y0 = poly[-1]
+    for x1, y1 in poly:  # the closing edge first: the parity does not depend on the order
+        yflag0, yflag1 = y0 >= ty, y1 >= ty
+        crosses = (yflag0 != yflag1) & (((y1 - ty) * (x0 - x1) >= (x1 - tx) * (y0 - y1))
+                                         == yflag1)
+        inside ^= crosses
+        x0, y0 = x1, y1
+    return inside

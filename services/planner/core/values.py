@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from services.mapper.core.room import points_in_polygon
+
 from .types import ClassPrior
 
 
@@ -42,10 +44,6 @@ def mean_distance_in_region_m(area_m2: float, polygon_m: tuple = (), n_side: int
     Deterministic: a regular grid of points inside the polygon, mean pairwise distance. With
     no polygon the region is taken as a square of the same area (mean distance 0.5214 a).
     """
-    # imported here: every process loads this module (mission types), few call this
-    from matplotlib.path import Path
-    from scipy.spatial.distance import pdist
-
     poly = np.asarray(polygon_m, dtype=float).reshape(-1, 2) if len(polygon_m) else None
     if poly is None or poly.shape[0] < 3 or not np.all(np.isfinite(poly)):
         return 0.5214 * float(np.sqrt(max(area_m2, 0.0)))
@@ -53,10 +51,19 @@ def mean_distance_in_region_m(area_m2: float, polygon_m: tuple = (), n_side: int
     gx = lo[0] + (np.arange(n_side) + 0.5) * (hi[0] - lo[0]) / n_side
     gy = lo[1] + (np.arange(n_side) + 0.5) * (hi[1] - lo[1]) / n_side
     pts = np.stack(np.meshgrid(gx, gy), axis=-1).reshape(-1, 2)
-    pts = pts[Path(poly).contains_points(pts)]
+    pts = pts[points_in_polygon(pts, poly)]
     if pts.shape[0] < 2:
         return 0.5214 * float(np.sqrt(max(area_m2, 0.0)))
-    return float(pdist(pts).mean())
+    return float(_pairwise_distances_m(pts).mean())
+
+
+def _pairwise_distances_m(pts: np.ndarray) -> np.ndarray:
+    """Distances of every pair i < j in row order: ``scipy.spatial.distance.pdist``'s
+    condensed vector, the same floats (dx*dx + dy*dy, then the root), without importing
+    scipy.spatial (0.2 s at the first plan of a mission, measured)."""
+    i, j = np.triu_indices(pts.shape[0], 1)
+    d = pts[i] - pts[j]
+    return np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
 
 
 def polygon_area_m2(polygon_m) -> float:
