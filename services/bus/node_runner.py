@@ -158,7 +158,9 @@ def run_handler(
                 out.publish(_safely(handler.name, handler.tick, time.monotonic()))
                 next_tick = time.monotonic() + TICK_S
             if getattr(handler, "finished", False):
-                time.sleep(0.2)  # let the last messages leave before the session closes
+                # let the last messages leave before the session closes; a stop (``eis up``
+                # stops the stack once the summary is in) need not wait for them
+                stop.wait(0.2)
                 break
     return 0
 
