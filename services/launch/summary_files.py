@@ -95,6 +95,17 @@ def _figure(figsize: tuple[float, float], dpi: int) -> Any:
     return fig
 
 
+def _margins(fig: Any, left_in: float, right_in: float, bottom_in: float, top_in: float,
+             hspace: float = 0.2) -> None:
+    """Fixed margins in inches, sized for the labels and legends these figures draw (what
+    ``tight_layout`` chose for them, with room to spare): ``tight_layout`` draws the whole
+    figure once more to measure its text, half the cost of drawing it, and eis up's exit
+    waits for these files."""
+    w_in, h_in = fig.get_size_inches()
+    fig.subplots_adjust(left=left_in / w_in, right=1.0 - right_in / w_in,
+                        bottom=bottom_in / h_in, top=1.0 - top_in / h_in, hspace=hspace)
+
+
 def map_rgb(grid: np.ndarray) -> np.ndarray:
     """An (h, w, 3) image of an occupancy grid in ROS map colours."""
     rgb = np.empty(grid.shape + (3,))
@@ -162,7 +173,7 @@ def draw_summary(document: dict[str, Any], grid_msg: Any | None, png: Path) -> N
                  f"{len(document.get('verified', []))} verified, "
                  f"{len(document.get('candidates', []))} candidates, "
                  f"{document.get('total_time_s', 0):.0f} s", fontsize=10)
-    fig.tight_layout()
+    _margins(fig, left_in=0.6, right_in=1.25, bottom_in=0.55, top_in=0.33)
     fig.savefig(png)
 
 
@@ -352,7 +363,7 @@ def draw_timeline(document: dict[str, Any], facts: MissionFacts, png: Path) -> N
     bottom.set_xlabel("mission time [s]")
     top.set_title(f"{document.get('scenario', '')}  loss {document.get('loss', '')}: "
                   f"{len(document.get('verified', []))} verified in {total:.0f} s", fontsize=10)
-    fig.tight_layout()
+    _margins(fig, left_in=0.9, right_in=1.2, bottom_in=0.6, top_in=0.36, hspace=0.12)
     fig.savefig(png)
 
 
