@@ -59,11 +59,20 @@ def _axis_crossings(f0: int, g0: float, other0: float, f1: np.ndarray, d_axis: n
     # other0 + (k_j - g0) * slope = base + j * (sign * slope).
     base = other0 + (f0 + pos - g0) * slope
     rate = step_sign * slope
-    starts = np.cumsum(counts) - counts
-    j = np.arange(total, dtype=np.int32) - np.repeat(starts, counts)
-    other = np.floor(np.repeat(base, counts) + j * np.repeat(rate, counts)).astype(np.int32)
-    along = np.int32(f0) + np.repeat(step_sign, counts) * (j + np.int32(1))
-    return along, other
+    starts = np.cumsum(counts, dtype=np.int32) - counts
+    # in place and in int32 (a grid is far smaller than 2**31 cells): the same numbers with
+    # half the memory traffic; this is most of a scan's integration
+    j = np.arange(total, dtype=np.int32)
+    j -= np.repeat(starts, counts)
+    other = np.repeat(rate, counts)
+    other *= j
+    other += np.repeat(base, counts)
+    np.floor(other, out=other)
+    along = np.repeat(step_sign, counts)
+    j += np.int32(1)
+    along *= j
+    along += np.int32(f0)
+    return along, other.astype(np.int32)
 
 
 def _crossing_fractions(f0: int, g0: float, f1: np.ndarray,
@@ -142,7 +151,9 @@ def traverse(geometry: GridGeometry, x0_m: float, y0_m: float, x1_m: np.ndarray,
     # Ends exactly on the grid's outer edge floor to width/height: clamp onto the edge cell.
     np.clip(ix, 0, w - 1, out=ix)
     np.clip(iy, 0, h - 1, out=iy)
-    return iy * np.int32(w) + ix
+    iy *= np.int32(w)
+    iy += ix
+    return iy
 
 
 def end_cells(geometry: GridGeometry, x_m: np.ndarray, y_m: np.ndarray) -> np.ndarray:
