@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from matplotlib.path import Path
 
+from services.mapper.core import room
 from services.mapper.core.grid_map import GridGeometry
 from services.mapper.core.room import points_in_polygon, polygon_mask
 
@@ -22,7 +24,9 @@ def _polygons(rng: np.random.Generator, n: int) -> list[np.ndarray]:
     return polys
 
 
-def test_points_in_polygon_matches_matplotlib_on_edges_and_vertices():
+@pytest.mark.parametrize("block_elements", [room._BLOCK_ELEMENTS, 50])  # one block; many
+def test_points_in_polygon_matches_matplotlib_on_edges_and_vertices(monkeypatch, block_elements):
+    monkeypatch.setattr(room, "_BLOCK_ELEMENTS", block_elements)
     rng = np.random.default_rng(7)
     for poly in _polygons(rng, 120):
         pts = np.round(rng.uniform(-3.5, 3.5, (3000, 2)) * 8) / 8  # many on edges, vertices
@@ -40,3 +44,4 @@ def test_polygon_mask_matches_matplotlib_and_ignores_non_finite_points():
     square = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)]
     pts = np.array([[0.5, 0.5], [np.nan, 0.5], [np.inf, np.inf], [2.0, 0.5]])
     assert points_in_polygon(pts, square).tolist() == [True, False, False, False]
+    assert points_in_polygon(np.zeros((0, 2)), square).shape == (0,)

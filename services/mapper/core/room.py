@@ -43,13 +43,18 @@ def _crossings_inside(poly: np.ndarray, tx: np.ndarray, ty: np.ndarray) -> np.nd
     the rule (and the float expression) of matplotlib's ``Path.contains_points`` at radius 0
     (``point_in_path_impl`` in its ``_path.h``), so a point on an edge falls the same way.
     NumPy instead of matplotlib: importing matplotlib for this cost every service 0.15 s of
-    start-up."""
+    start-up. All edges at once, in blocks of points (a few MB of temporaries at most)."""
+    x1, y1 = poly[:, :1], poly[:, 1:]
+    x0, y0 = np.roll(x1, 1, axis=0), np.roll(y1, 1, axis=0)  # edge k: vertex k-1 -> k
     inside = np.zeros(tx.shape, dtype=bool)
-    x0, y0 = poly[-1]
-    for x1, y1 in poly:  # the closing edge first: the parity does not depend on the order
-        yflag0, yflag1 = y0 >= ty, y1 >= ty
-        crosses = (yflag0 != yflag1) & (((y1 - ty) * (x0 - x1) >= (x1 - tx) * (y0 - y1))
-                                         == yflag1)
-        inside ^= crosses
-        x0, y0 = x1, y1
+    block = max(1, _BLOCK_ELEMENTS // poly.shape[0])
+    for lo in range(0, tx.size, block):
+        px, py = tx[lo:lo + block][None, :], ty[lo:lo + block][None, :]
+        yflag1 = y1 >= py
+        crosses = ((y0 >= py) != yflag1) & ((((y1 - py) * (x0 - x1)) >= ((x1 - px) * (y0 - y1)))
+                                            == yflag1)
+        inside[lo:lo + block] = np.logical_xor.reduce(crosses, axis=0)
     return inside
+
+
+_BLOCK_ELEMENTS = 1 << 18  # edges x points per block of :func:`_crossings_inside`
