@@ -61,9 +61,11 @@ def _pairwise_distances_m(pts: np.ndarray) -> np.ndarray:
     """Distances of every pair i < j in row order: ``scipy.spatial.distance.pdist``'s
     condensed vector, the same floats (dx*dx + dy*dy, then the root), without importing
     scipy.spatial (0.2 s at the first plan of a mission, measured)."""
-    i, j = np.triu_indices(pts.shape[0], 1)
-    d = pts[i] - pts[j]
-    return np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+    n = pts.shape[0]
+    upper = np.arange(n)[:, None] < np.arange(n)[None, :]  # row-major, as pdist orders them
+    dx = pts[:, None, 0] - pts[None, :, 0]
+    dy = pts[:, None, 1] - pts[None, :, 1]
+    return np.sqrt((dx * dx + dy * dy)[upper])
 
 
 def polygon_area_m2(polygon_m) -> float:
