@@ -46,6 +46,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from planner import random_problem  # noqa: E402
 
+from services import memory  # noqa: E402
 from services.planner.core import OrderProblem, loss_l1, loss_l2, loss_l3  # noqa: E402
 from services.planner.core.search import (  # noqa: E402
     DEFAULT_MAX_WORK,
@@ -257,6 +258,7 @@ def main() -> int:
     ap.add_argument("--sweep", default=None, metavar="BUDGETS",
                     help="instead: work budgets (e.g. 4e6,6e6,8e6) vs gap and time, seeds 7-16")
     args = ap.parse_args()
+    memory.tune()  # the heap as the planner node has it (services.memory)
     if args.sweep:
         print("command: python benchmarks/anytime.py " + " ".join(sys.argv[1:]))
         sweep([int(float(b)) for b in args.sweep.split(",")],

@@ -25,6 +25,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 
 import numpy as np  # noqa: E402
 
+from services import memory  # noqa: E402
 from services.mapper.core import (  # noqa: E402
     LogOddsGrid,
     MapperConfig,
@@ -149,6 +150,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--no-sim", action="store_true")
     args = ap.parse_args()
+    memory.tune()  # the heap as the mapper service has it (services.memory)
     print(f"reproduce: {REPRODUCE}")
     bench_scan(args.scans)
     bench_travel(args.repeats)

@@ -21,6 +21,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from services import memory  # noqa: E402
 from services.planner.core import (  # noqa: E402
     AnalyticRecognitionModel,
     OrderProblem,
@@ -115,9 +116,15 @@ def bench_eq1(reps: int) -> None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--glibc-defaults", action="store_true",
+                    help="leave glibc's heap thresholds as they are (services.memory)")
     args = ap.parse_args()
     reps = 3 if args.quick else 7
-    print("command: python benchmarks/planner.py" + (" --quick" if args.quick else ""))
+    tuned = not args.glibc_defaults and memory.tune()
+    print("command: python benchmarks/planner.py" + (" --quick" if args.quick else "")
+          + (" --glibc-defaults" if args.glibc_defaults else ""))
+    print("heap: " + ("tuned as in the planner node (services.memory)" if tuned
+                      else "glibc's default thresholds"))
     bench_fig7b(reps)
     bench_eq1(reps)
     bench_search(reps)

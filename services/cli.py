@@ -15,6 +15,7 @@ import threading
 from pathlib import Path
 from typing import NoReturn
 
+from services import memory
 from services.bus.schema import OPTIONAL_SERVICES, SERVICES
 from services.launch.processes import die_with_parent
 
@@ -141,6 +142,7 @@ def exit_now(code: int) -> NoReturn:
 
 def _dispatch(argv: list[str] | None) -> int:
     die_with_parent()  # a child of `eis up` dies with it (a no-op otherwise)
+    memory.tune()  # glibc keeps freed heap: every service frees MB-sized arrays per message
     args = list(sys.argv[1:] if argv is None else argv)
     _report_modules_at_exit(args)
     if not args or args[0] in ("-h", "--help", "help"):

@@ -3,6 +3,8 @@ first, done once before the forks: the message types and their generated (de)ser
 
 from __future__ import annotations
 
+from services import memory
 from services.bus import codec
 
+memory.tune()  # before the imports' allocations; every fork keeps it (services.memory)
 codec.typestore()
