@@ -6,8 +6,8 @@ a frame's depth as float64, a plan's distance matrices). glibc serves those from
 top and, by its default dynamic thresholds, trims the top back to the kernel once more than
 twice the largest freed mmap chunk lies free there: with several such temporaries alive at
 once that is nearly every message, and each regrowth page-faults the memory in again. On
-this project's two-core VM that tripled the cost of ``dx * dx + dy * dy`` on two 144 x 144
-arrays (0.31 against 0.025 ms) and made a scan's integration 35-40% slower; in a whole
+this project's two-core VM that made ``dx * dx + dy * dy`` on two 144 x 144 arrays twelve
+times slower (0.31 against 0.025 ms) and a scan's integration 35-40% slower; in a whole
 ``eis up`` the services used about 10% more CPU.
 
 :func:`tune` fixes the thresholds where glibc's own heuristic tops out on 64-bit
