@@ -306,6 +306,9 @@ def run(args: argparse.Namespace) -> int:
         codec.typestore()  # load the message types once, while the hub starts
         if not wait_until(lambda: port_open(port) or procs[0].returncode is not None, 20):
             return _failed(procs, procs[0], "the hub did not start listening")
+        # the summary files' imports, while this waits for the fork server's preload (one
+        # core is idle then) rather than during the mission, which has both busy
+        threading.Thread(target=_preload_drawing, name="preload-drawing", daemon=True).start()
         with Bus(trust.bus_config(schema.OPERATOR), "launcher") as bus:
             inbox = Inbox(bus, FOLLOWED)
             estop = bus.publisher(schema.ESTOP)  # declared now: matched when it is needed
@@ -317,8 +320,6 @@ def run(args: argparse.Namespace) -> int:
                 if name == "recorder" and bus.wait_for_nodes(["recorder"], 30, stop):
                     dead = first_dead(procs)
                     return _failed(procs, dead or procs[-1], "the recorder did not come up")
-            threading.Thread(target=_preload_drawing, name="preload-drawing", daemon=True
-                             ).start()
             log.info("stack up on %s; mission %s (%s), loss %s", endpoint,
                      mission_cli_arg(args, out_dir), args.backend, args.loss or "the mission's")
             if trust.creds is not None:
