@@ -22,7 +22,8 @@ import math
 import sys
 
 import numpy as np
-from matplotlib.path import Path as MplPath
+
+from services.mapper.core.room import points_in_polygon
 
 from .core import (
     AnalyticRecognitionModel,
@@ -80,14 +81,14 @@ def rasterise(sc, resolution_m: float = 0.05) -> tuple[np.ndarray, tuple[float, 
     xs = lo[0] + (np.arange(w) + 0.5) * resolution_m
     ys = lo[1] + (np.arange(h) + 0.5) * resolution_m
     pts = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
-    occ = ~MplPath(outline).contains_points(pts)
+    occ = ~points_in_polygon(pts, outline)
     for wall in sc.walls:
         a, b = np.asarray(wall.from_m, float), np.asarray(wall.to_m, float)
         ab = b - a
         t = np.clip(((pts - a) @ ab) / max(float(ab @ ab), 1e-12), 0, 1)
         occ |= np.linalg.norm(pts - (a + t[:, None] * ab), axis=1) <= wall.thickness_m / 2
     for f in sc.furniture:
-        occ |= MplPath(_box_corners(f)).contains_points(pts)
+        occ |= points_in_polygon(pts, _box_corners(f))
     return occ.reshape(h, w), (float(lo[0]), float(lo[1]))
 
 
