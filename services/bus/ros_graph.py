@@ -45,7 +45,6 @@ from dataclasses import dataclass
 
 import xxhash
 
-from services.bus import codec
 from services.bus.schema import Qos, Topic
 
 ADMIN_SPACE = "@ros2_lv"
@@ -112,6 +111,8 @@ class Distro:
         """The type-hash segment of keys and tokens for ``type_name`` on this distro."""
         if self.name == "humble":
             return HUMBLE_TYPE_HASH
+        from services.bus import codec  # not at import: the hub needs no codec (zenoh_bus)
+
         return codec.type_hash(type_name)
 
     def __str__(self) -> str:
@@ -185,6 +186,8 @@ class RosNode:
         """A new publisher (``MP``) or subscription (``MS``) of ``topic``."""
         with self._lock:
             eid = next(self._ids)
+        from services.bus import codec
+
         dds, type_hash = codec.dds_type_name(topic.type), self.distro.type_hash(topic.type)
         key = (f"{self._prefix}/{eid}/{kind}/{self._names}/{mangle(topic.name)}/{mangle(dds)}/"
                f"{mangle(type_hash)}/{qos_field(topic.qos)}")

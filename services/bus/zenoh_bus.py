@@ -24,6 +24,10 @@ port and connecting to one hub endpoint (``tcp/127.0.0.1:7447``); ``connect`` or
 ``ZENOH_CONFIG`` environment variable (a JSON5 file) selects a router instead. A session with
 credentials (``EIS_ZENOH_USER`` and ``EIS_ZENOH_PASSWORD_FILE``) is a client of the hub
 instead, so that every message passes the hub's access control (``services.bus.access``).
+
+The codec (NumPy, rosbags' type store) is imported where a message is first encoded, decoded
+or keyed, not with this module: the hub only routes, and without them it starts on a quarter
+of the CPU (0.1 s instead of 0.4 s, at a moment of start-up when both cores are busy).
 """
 
 from __future__ import annotations
@@ -44,7 +48,6 @@ from typing import Any
 import zenoh
 import zenoh.ext
 
-from services.bus import codec
 from services.bus.mission_log import recovery_depth
 from services.bus.ros_graph import (
     PUBLISHER,
@@ -151,6 +154,8 @@ def data_key(domain_id: int, topic_name: str, type_name: str,
              distro: Distro | None = None) -> str:
     """rmw_zenoh's data key of a topic, with the type hash of ``distro`` (default Jazzy's)
     (release/jazzy/rmw_zenoh_cpp src/detail/liveliness_utils.cpp:87-93)."""
+    from services.bus import codec  # here, not at import: the module docstring's end
+
     name = topic_name.strip("/")
     type_hash = (distro or Distro()).type_hash(type_name)
     return f"{domain_id}/{name}/{codec.dds_type_name(type_name)}/{type_hash}"
@@ -253,6 +258,8 @@ class Publisher:
         """
         if msg.__msgtype__ != self.topic.type:
             raise TypeError(f"{self.topic.name} carries {self.topic.type}, not {msg.__msgtype__}")
+        from services.bus import codec
+
         payload = codec.encode(msg)
         self.publish_raw(payload, source_ts_ns if source_ts_ns is not None else time.time_ns())
         return payload
@@ -353,6 +360,8 @@ class Bus:
         what it missed). The subscription's graph token follows the subscriber, as rmw_zenoh
         (rmw_subscription_data.cpp:239-261).
         """
+        from services.bus import codec
+
         prefix = f"{self.config.domain_id}/{topic.key_name}/"
         expected_type = codec.dds_type_name(topic.type)
 
@@ -398,6 +407,8 @@ class Bus:
     def _receive(
         self, topic: Topic, prefix: str, expected_type: str, sample: zenoh.Sample, raw: bool
     ) -> Received | None:
+        from services.bus import codec
+
         key = str(sample.key_expr)
         rest = key[len(prefix) :].split("/")
         if len(rest) != 2:
