@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -10,6 +12,7 @@ from services.perception.core.tracker import (
     StaticKalmanFilter,
     Tracker,
     TrackerConfig,
+    assign,
     measurement_cov,
 )
 
@@ -111,3 +114,35 @@ def test_a_verified_detection_re_seats_a_track_that_fused_two_boxes():
     assert tr.pin(track, near)
     assert np.linalg.norm(track.position_m[:2] - box_2[:2]) < 0.1
     assert not tr.pin(track, _det("A", box_2, (6.3, 0.5, 1.4)))  # already there: kept
+
+
+def _brute_force(cost: np.ndarray) -> tuple[int, float]:
+    """(most gated pairs, least total gated cost) over every assignment of the smaller side."""
+    n, m = cost.shape
+    best = (-1, np.inf)
+    small, large = (n, m) if n <= m else (m, n)
+    c = cost if n <= m else cost.T
+    for cols in itertools.permutations(range(large), small):
+        pairs = [c[r, col] for r, col in enumerate(cols) if np.isfinite(c[r, col])]
+        key = (len(pairs), sum(pairs))
+        if key[0] > best[0] or (key[0] == best[0] and key[1] < best[1] - 1e-12):
+            best = key
+    return best
+
+
+def test_assignment_is_optimal_against_brute_force():
+    """``assign`` pairs as many detections with tracks inside the gate as any assignment
+    can, at the least total cost (every assignment of up to 5 x 5 enumerated), rows in
+    ascending order, each row and column at most once."""
+    rng = np.random.default_rng(7)
+    for _ in range(400):
+        n, m = (int(k) for k in rng.integers(1, 6, 2))
+        cost = rng.random((n, m)) * 12.0
+        cost[rng.random((n, m)) < 0.45] = np.inf
+        rows, cols = assign(cost)
+        assert len(rows) == min(n, m) and list(rows) == sorted(set(rows.tolist()))
+        assert len(set(cols.tolist())) == len(cols)
+        gated = [cost[r, c] for r, c in zip(rows, cols, strict=True) if np.isfinite(cost[r, c])]
+        count, total = _brute_force(cost)
+        assert len(gated) == count
+        assert sum(gated) == pytest.approx(total, abs=1e-9)

@@ -15,7 +15,7 @@ confident than the detector's measured systematic error.
 Association is per class, by a Mahalanobis gate (chi-square, 3 dof) or, whatever the
 covariances say, when horizontally closer than the class's ``radius_m``: the smallest side of
 its box's footprint (each box holds a disc of that diameter, so two boxes of a class cannot
-have centres closer), then an optimal assignment (scipy ``linear_sum_assignment``). An
+have centres closer), then an optimal assignment (``assign``). An
 unassociated detection starts a new track with the next id of its class (``A-1``, ``A-2``,
 ...), so ids depend only on the input sequence. Same-class tracks closer than the radius are
 merged into the older one (information-weighted fusion; verified state and SIFT history
@@ -53,12 +53,32 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import min_weight_full_bipartite_matching
 
 from .boxgeom import N_BINS
 from .detection import Detection
 
 log = logging.getLogger(__name__)
+
+#: the cost of a pair outside the gate in ``assign``: above any sum of gated costs
+UNGATED_COST = 1e9
+
+
+def assign(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """An optimal assignment of rows to columns of ``cost`` (inf: outside the gate), the
+    most gated pairs first, then the least total cost: (rows, cols), rows ascending,
+    min(rows, cols) pairs (some may be ungated). The minimum-weight full matching of
+    ``scipy.sparse.csgraph`` (LAPJVsp), what ``scipy.optimize.linear_sum_assignment`` finds:
+    the same optimum, and no import of ``scipy.optimize`` (its solvers, ``scipy.linalg`` and
+    ``scipy.spatial``, 0.17 CPU-s) in the fork server's preload, the critical path of
+    ``eis up``'s start-up (csgraph is loaded anyway). Every entry is stored (1 + cost, never
+    an implicit zero), so a full matching always exists."""
+    c = np.where(np.isfinite(cost), cost, UNGATED_COST) + 1.0
+    rows, cols = min_weight_full_bipartite_matching(csr_matrix(c))
+    order = np.argsort(rows)
+    return rows[order], cols[order]
+
 
 CANDIDATE = "candidate"
 VERIFIED = "verified"
@@ -275,11 +295,9 @@ class Tracker:
             matched: set[int] = set()
             if tks:
                 cost = np.array([[self._gated_cost(t, detections[i]) for i in di] for t in tks])
-                big = 1e9
-                c = np.where(np.isfinite(cost), cost, big)
-                rows, cols = linear_sum_assignment(c)
+                rows, cols = assign(cost)
                 for r, col in zip(rows, cols, strict=True):
-                    if c[r, col] >= big:
+                    if not math.isfinite(cost[r, col]):
                         continue
                     self._apply(tks[r], detections[di[col]], stamp_s)
                     out[di[col]] = tks[r]
