@@ -61,3 +61,32 @@ def test_nan_depth_hides_nothing_and_an_empty_grid_exports() -> None:
     grid2 = CoverageGrid(CoverageConfig(max_range_m=4.0, border_px=1))
     grid2.add_view(wall, intr, pose)
     assert not grid2.looked_at(3.0, 0.0)
+
+
+def test_the_raster_holds_exactly_the_cells_marked_as_it_grows_every_way() -> None:
+    """Batches of distinct cells around and far from the origin (negative indices, growth on
+    every side, repeats): the count, ``looked_at`` and the exported grid are those of the
+    set of cells marked, the grid's box their bounding box."""
+    rng = np.random.default_rng(3)
+    cov, marked = CoverageGrid(), set()
+    res = cov.cfg.resolution_m
+    for k in range(40):
+        centre = rng.integers(-60, 60, 2)
+        batch = {tuple(int(v) for v in centre + rng.integers(-8, 9, 2)) for _ in range(30)}
+        if k % 7 == 3:
+            batch |= set(list(marked)[:10])  # cells already looked at are not new
+        cells = np.array(sorted(batch), dtype=np.int64).reshape(-1, 2)
+        assert cov._mark(cells) == len(batch - marked)
+        marked |= batch
+        assert len(cov) == len(marked)
+    xy = np.array(sorted(marked))
+    x0_m, y0_m, w, h, data = cov.to_grid()
+    (ix0, iy0), (ix1, iy1) = xy.min(axis=0), xy.max(axis=0)
+    assert (x0_m, y0_m, w, h) == (ix0 * res, iy0 * res, ix1 - ix0 + 1, iy1 - iy0 + 1)
+    grid = data.reshape(h, w)
+    rows, cols = np.nonzero(grid == 0)
+    assert set(zip(rows.tolist(), cols.tolist(), strict=True)) == \
+        {(y - iy0, x - ix0) for x, y in marked}
+    assert set(np.unique(grid)) <= {0, -1}
+    for x, y in [*list(marked)[:50], (ix0 - 1, iy0), (ix1 + 1, iy1), (10**6, 0)]:
+        assert cov.looked_at((x + 0.5) * res, (y + 0.5) * res) == ((x, y) in marked)

@@ -6,7 +6,7 @@ at an object's centre height above it (on the floor or on a furniture top) proje
 the image, within the detection range, and the depth image there is not nearer than that
 point by more than ``depth_tolerance_m`` (nothing stood in front: a z-buffer test, so walls,
 furniture and occluding objects hide what is behind them). Pure and deterministic: state is
-the set of cells looked at, changed only by :meth:`CoverageGrid.add_view`.
+the cells looked at, changed only by :meth:`CoverageGrid.add_view`.
 """
 
 from __future__ import annotations
@@ -48,11 +48,16 @@ class CoverageGrid:
 
     def __init__(self, cfg: CoverageConfig | None = None) -> None:
         self.cfg = cfg or CoverageConfig()
-        self._cells: set[tuple[int, int]] = set()
+        # the bounding box of the cells looked at, as a raster (True: looked at) whose cell
+        # (0, 0) is grid cell ``_corner``: kept as it grows, so the coverage message of
+        # every image is a copy, not a sort of every cell so far (``to_grid``)
+        self._looked = np.zeros((0, 0), dtype=bool)
+        self._corner = np.zeros(2, dtype=np.int64)  # (ix, iy) of the raster's first cell
+        self._count = 0
         self._disc: np.ndarray | None = None
 
     def __len__(self) -> int:
-        return len(self._cells)
+        return self._count
 
     def _offsets(self) -> np.ndarray:
         """Centres of the cells within range of a camera at the origin, (N, 2), cached."""
@@ -98,27 +103,52 @@ class CoverageGrid:
             d = depth_m[v[inside].astype(np.int64), u[inside].astype(np.int64)]
             # NaN depth (no return: beyond the far plane) hides nothing
             seen[idx[~(d < zc[idx] - cfg.depth_tolerance_m)]] = True
-        cells = np.floor(centres[seen] / res).astype(np.int64)
-        before = len(self._cells)
-        self._cells.update(zip(cells[:, 0].tolist(), cells[:, 1].tolist(), strict=True))
-        return len(self._cells) - before
+        return self._mark(np.floor(centres[seen] / res).astype(np.int64))
+
+    def _mark(self, cells: np.ndarray) -> int:
+        """Mark distinct grid cells (N, 2) of (ix, iy) as looked at; how many are new."""
+        if len(cells) == 0:
+            return 0
+        self._cover(cells)
+        ix, iy = (cells - self._corner).T
+        new = ~self._looked[iy, ix]
+        self._looked[iy[new], ix[new]] = True
+        added = int(np.count_nonzero(new))
+        self._count += added
+        return added
+
+    def _cover(self, cells: np.ndarray) -> None:
+        """Grow the raster to the bounding box of itself and ``cells`` (grid indices)."""
+        lo, hi = cells.min(axis=0), cells.max(axis=0)
+        h, w = self._looked.shape
+        if self._count:
+            lo = np.minimum(lo, self._corner)
+            hi = np.maximum(hi, self._corner + (w - 1, h - 1))
+        if self._count and np.array_equal(lo, self._corner) and \
+                np.array_equal(hi, self._corner + (w - 1, h - 1)):
+            return
+        grown = np.zeros((int(hi[1] - lo[1]) + 1, int(hi[0] - lo[0]) + 1), dtype=bool)
+        if self._count:
+            ox, oy = (self._corner - lo).tolist()
+            grown[oy:oy + h, ox:ox + w] = self._looked
+        self._looked, self._corner = grown, lo
 
     def looked_at(self, x_m: float, y_m: float) -> bool:
         """Whether the cell holding (x, y) has been looked at."""
         res = self.cfg.resolution_m
-        return (math.floor(x_m / res), math.floor(y_m / res)) in self._cells
+        ix = math.floor(x_m / res) - int(self._corner[0])
+        iy = math.floor(y_m / res) - int(self._corner[1])
+        h, w = self._looked.shape
+        return 0 <= ix < w and 0 <= iy < h and bool(self._looked[iy, ix])
 
     def to_grid(self) -> tuple[float, float, int, int, np.ndarray]:
         """(origin_x_m, origin_y_m, width, height, data) of the bounding box of the cells
         looked at, row-major from the origin, 0 = looked at, -1 = not (ROS OccupancyGrid
         conventions); an empty grid is (0, 0, 0, 0, [])."""
         res = self.cfg.resolution_m
-        if not self._cells:
+        if not self._count:
             return 0.0, 0.0, 0, 0, np.zeros(0, dtype=np.int8)
-        xy = np.array(sorted(self._cells), dtype=np.int64)
-        x0, y0 = xy.min(axis=0)
-        x1, y1 = xy.max(axis=0)
-        width, height = int(x1 - x0 + 1), int(y1 - y0 + 1)
-        data = np.full((height, width), -1, dtype=np.int8)
-        data[xy[:, 1] - y0, xy[:, 0] - x0] = 0
+        height, width = self._looked.shape
+        data = np.where(self._looked, np.int8(0), np.int8(-1)).astype(np.int8)
+        x0, y0 = (int(v) for v in self._corner)
         return float(x0 * res), float(y0 * res), width, height, data.reshape(-1)
