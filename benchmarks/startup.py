@@ -19,7 +19,9 @@ Every figure is a child ``python -m services.cli ...`` (or ``-c``) run with the 
 working directory, so it imports that checkout's ``services`` (sys.path comes before the
 venv's editable install). CPU is user + sys of the child and its children (getrusage):
 on a loaded machine it varies less than wall time. Each figure is the minimum over
-``--repeat`` runs; the runs of the two checkouts alternate, so both see the same load.
+``--repeat`` runs; the runs of the two checkouts alternate, so both see the same load. The
+machine's speed at the start, around each loss's runs and at the end is printed as the time
+of a fixed Python loop (``machine_loop_s``): on a shared VM it varies by 2x or more.
 """
 
 from __future__ import annotations
@@ -142,6 +144,19 @@ def up(tree: Path, loss: str, out: Path) -> Mission:
                    f"unknown {summary['unknown_area_m2']:.2f} m2")
 
 
+LOOP = ("import time\nt = time.perf_counter()\ns = 0\n"
+        "for i in range(3_000_000):\n    s += i * i % 7\nprint(time.perf_counter() - t)")
+
+
+def machine_loop_s() -> float:
+    """Seconds a fixed pure-Python loop (3 M iterations) takes in a fresh interpreter: the
+    machine's speed at that moment. A shared VM's varies (here 0.26-0.95 s within a day),
+    and whole runs with it, so each figure is printed beside the loop time around it."""
+    done = subprocess.run([sys.executable, "-c", LOOP], capture_output=True, text=True,
+                          check=True)
+    return float(done.stdout)
+
+
 def _cell(values: list[float], fmt: str) -> str:
     return format(min(values), fmt) if values else "-"
 
@@ -166,6 +181,8 @@ def main(argv: list[str]) -> int:
     print(f"checkouts: {', '.join(f'{k} = {v}' for k, v in trees.items())}; figures are the "
           f"min of {args.repeat} runs (eis up: {args.up_repeat}); ratio = base / new")
     head = "".join(f"{n:>10s}" for n in names) + ("     ratio" if len(names) > 1 else "")
+    print(f"machine: a fixed Python loop takes {machine_loop_s():.3f} s (lower is faster; "
+          "compare figures taken at similar loop times)")
 
     def row(label: str, series: dict[str, list[float]], fmt: str) -> str:
         cells = "".join(f"{_cell(series[n], fmt):>10s}" for n in names)
@@ -213,10 +230,13 @@ def main(argv: list[str]) -> int:
         with tempfile.TemporaryDirectory() as tmp:
             for loss in args.losses:
                 runs: dict[str, list[Mission]] = {n: [] for n in names}
+                loop_before_s = machine_loop_s()
                 for k in range(args.up_repeat):
                     for n in names:
                         runs[n].append(up(trees[n], loss, Path(tmp) / f"{n}_{loss}_{k}"))
-                print(f"loss {loss}{'':29s}{head}")
+                print(f"loss {loss} (machine loop {loop_before_s:.3f} s before, "
+                      f"{machine_loop_s():.3f} s after)")
+                print(f"{'':34s}{head}")
                 for field in ("wall_s", "cpu_s", "sim_s", "startup_s", "mission_s", "tail_s"):
                     print(row(f"  {field}", {n: [getattr(m, field) for m in runs[n]]
                                              for n in names}, "10.2f"))
@@ -225,6 +245,7 @@ def main(argv: list[str]) -> int:
                     print(f"  {n}: {best.sim_s / best.wall_s:.2f}x real time whole, "
                           f"{best.sim_s / best.mission_s:.2f}x mission phase; "
                           f"{best.outcome}")
+    print(f"\nmachine: the loop takes {machine_loop_s():.3f} s at the end")
     extra = f" --baseline {args.baseline}" if args.baseline else ""
     print(f"\nreproduce: python benchmarks/startup.py{extra} --parts {' '.join(args.parts)} "
           f"--repeat {args.repeat} --up-repeat {args.up_repeat} --losses {' '.join(args.losses)}")
