@@ -325,17 +325,28 @@ def _marker(index: int, label: str, pos: np.ndarray, state: int, stamp_ns: int) 
     )
 
 
+#: OpenCV's threads in this process. One: on a machine shared with the other services (the
+#: local stack, compose on one host), a second thread's core is theirs. Measured on two cores
+#: (replay of a none-loss paper_fig10 mission): 1.64-1.87 CPU-s with OpenCV's default of two
+#: threads, 1.23-1.31 with one, for 1.05-1.25 s against 1.23-1.31 s of wall time alone;
+#: outputs are the same bytes. Perception on a machine of its own may pass more.
+CV_THREADS = 1
+
+
 def parse_args(argv: list[str]) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="eis service perception",
                                 description=__doc__.split("\n")[0])
     add_mission_args(p, default="paper_fig10")
     add_bus_args(p)
+    p.add_argument("--cv-threads", type=int, default=CV_THREADS,
+                   help=f"OpenCV threads (default {CV_THREADS}; 0: OpenCV's own choice)")
     return p.parse_args(argv)
 
 
 def build_handler(argv: list[str]) -> PerceptionHandler:
     """A fresh perception service for these flags (also what ``eis replay`` builds)."""
     args = parse_args(argv)
+    _set_cv_threads(args.cv_threads)
     mission = check_mission(mission_from_args(args))
     sizes = {name: c.size_m for name, c in mission.catalog.items()}
     # SIFT of the reference faces is kept on disk between processes (same result, computed
@@ -346,6 +357,13 @@ def build_handler(argv: list[str]) -> PerceptionHandler:
     return PerceptionHandler(PerceptionCore(reference_images(mission), sizes,
                                             model=appearance_model(mission),
                                             ref_store=default_store()), still_s=still_s)
+
+
+def _set_cv_threads(n: int) -> None:
+    """OpenCV's thread count for this process (``--cv-threads``; 0 or less: its default)."""
+    import cv2
+
+    cv2.setNumThreads(n if n > 0 else -1)
 
 
 def main(argv: list[str]) -> int:

@@ -74,3 +74,24 @@ def test_a_frame_whose_depth_never_comes_is_dropped_by_the_fault_path_only() -> 
     late = list(h.tick(100.0 + node.FRAME_WAIT_WALL_S + 0.1))
     assert h.frames_dropped == 1
     assert _candidates(late)  # the later frames were processed and acknowledged
+
+
+def test_opencv_threads_are_one_by_default_and_change_no_output() -> None:
+    """The service runs OpenCV on one thread unless told otherwise (``--cv-threads``), and
+    the candidates it publishes for a golden mission are the same bytes on one or two."""
+    import cv2
+
+    saved = cv2.getNumThreads()
+    try:
+        argv = service_argv(GOLDEN, "perception", None)
+        records = _inputs()
+        outputs = {}
+        for threads in (1, 2):
+            h = node.build_handler([*argv, "--cv-threads", str(threads)])
+            assert cv2.getNumThreads() == threads
+            outputs[threads] = _candidates(_feed(h, records))
+        assert outputs[1] and outputs[1] == outputs[2]
+        node.build_handler(argv)
+        assert cv2.getNumThreads() == node.CV_THREADS == 1
+    finally:
+        cv2.setNumThreads(saved)
