@@ -31,6 +31,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import cv2
 import numpy as np
 
 from services.bus import codec, limits, schema, stamps
@@ -361,8 +362,6 @@ def build_handler(argv: list[str]) -> PerceptionHandler:
 
 def _set_cv_threads(n: int) -> None:
     """OpenCV's thread count for this process (``--cv-threads``; 0 or less: its default)."""
-    import cv2
-
     cv2.setNumThreads(n if n > 0 else -1)
 
 

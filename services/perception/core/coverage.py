@@ -53,11 +53,10 @@ class CoverageGrid:
         # every image is a copy, not a sort of every cell so far (``to_grid``)
         self._looked = np.zeros((0, 0), dtype=bool)
         self._corner = np.zeros(2, dtype=np.int64)  # (ix, iy) of the raster's first cell
-        self._count = 0
         self._disc: np.ndarray | None = None
 
     def __len__(self) -> int:
-        return self._count
+        return int(np.count_nonzero(self._looked))
 
     def _offsets(self) -> np.ndarray:
         """Centres of the cells within range of a camera at the origin, (N, 2), cached."""
@@ -113,24 +112,20 @@ class CoverageGrid:
         ix, iy = (cells - self._corner).T
         new = ~self._looked[iy, ix]
         self._looked[iy[new], ix[new]] = True
-        added = int(np.count_nonzero(new))
-        self._count += added
-        return added
+        return int(np.count_nonzero(new))
 
     def _cover(self, cells: np.ndarray) -> None:
         """Grow the raster to the bounding box of itself and ``cells`` (grid indices)."""
         lo, hi = cells.min(axis=0), cells.max(axis=0)
         h, w = self._looked.shape
-        if self._count:
-            lo = np.minimum(lo, self._corner)
-            hi = np.maximum(hi, self._corner + (w - 1, h - 1))
-        if self._count and np.array_equal(lo, self._corner) and \
-                np.array_equal(hi, self._corner + (w - 1, h - 1)):
-            return
+        if self._looked.size:
+            top = self._corner + (w - 1, h - 1)
+            if np.all(lo >= self._corner) and np.all(hi <= top):
+                return
+            lo, hi = np.minimum(lo, self._corner), np.maximum(hi, top)
         grown = np.zeros((int(hi[1] - lo[1]) + 1, int(hi[0] - lo[0]) + 1), dtype=bool)
-        if self._count:
-            ox, oy = (self._corner - lo).tolist()
-            grown[oy:oy + h, ox:ox + w] = self._looked
+        ox, oy = (self._corner - lo).tolist()
+        grown[oy:oy + h, ox:ox + w] = self._looked
         self._looked, self._corner = grown, lo
 
     def looked_at(self, x_m: float, y_m: float) -> bool:
@@ -146,9 +141,10 @@ class CoverageGrid:
         looked at, row-major from the origin, 0 = looked at, -1 = not (ROS OccupancyGrid
         conventions); an empty grid is (0, 0, 0, 0, [])."""
         res = self.cfg.resolution_m
-        if not self._count:
+        if not self._looked.size:
             return 0.0, 0.0, 0, 0, np.zeros(0, dtype=np.int8)
         height, width = self._looked.shape
-        data = np.where(self._looked, np.int8(0), np.int8(-1)).astype(np.int8)
+        data = np.full((height, width), -1, dtype=np.int8)
+        data[self._looked] = 0
         x0, y0 = (int(v) for v in self._corner)
         return float(x0 * res), float(y0 * res), width, height, data.reshape(-1)
