@@ -229,6 +229,9 @@ class Publisher:
         self.gid = gid
         self._seq = 0
         self._lock = threading.Lock()
+        from services.bus import codec  # once per publisher (module docstring's end)
+
+        self._encode = codec.encode
         options: dict[str, Any] = {
             "congestion_control": (
                 zenoh.CongestionControl.BLOCK if topic.qos.block else zenoh.CongestionControl.DROP
@@ -258,9 +261,7 @@ class Publisher:
         """
         if msg.__msgtype__ != self.topic.type:
             raise TypeError(f"{self.topic.name} carries {self.topic.type}, not {msg.__msgtype__}")
-        from services.bus import codec
-
-        payload = codec.encode(msg)
+        payload = self._encode(msg)
         self.publish_raw(payload, source_ts_ns if source_ts_ns is not None else time.time_ns())
         return payload
 
@@ -307,6 +308,7 @@ class Bus:
         self._publishers: dict[str, Publisher] = {}
         self._tokens: list[Any] = []
         self._closed = False
+        self._codec: Any = None  # services.bus.codec, from the first subscribe
         self.ros: RosNode | None = None
         self.graph: list[Entity] = []  # the tokens this session declared, in order
         if config.mode != "router":
@@ -362,6 +364,7 @@ class Bus:
         """
         from services.bus import codec
 
+        self._codec = codec  # what _receive decodes with, per sample
         prefix = f"{self.config.domain_id}/{topic.key_name}/"
         expected_type = codec.dds_type_name(topic.type)
 
@@ -407,8 +410,7 @@ class Bus:
     def _receive(
         self, topic: Topic, prefix: str, expected_type: str, sample: zenoh.Sample, raw: bool
     ) -> Received | None:
-        from services.bus import codec
-
+        codec = self._codec
         key = str(sample.key_expr)
         rest = key[len(prefix) :].split("/")
         if len(rest) != 2:
