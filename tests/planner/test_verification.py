@@ -15,7 +15,7 @@ from services.planner.core import (
     uniform_belief,
 )
 from services.planner.core.lookup import free_space_pattern
-from services.planner.core.verification import policy_cost, solve_recursive
+from services.planner.core.verification import _Bounds, policy_cost, solve_recursive
 
 from .helpers import random_chain
 
@@ -133,3 +133,29 @@ def test_nan_probabilities_and_inf_costs_do_not_crash():
                             np.array([1.0, np.inf]), np.array([1.0, 1.0]), 2.0, 1.0)
     sol = solve_bnb(prob)
     assert sol.sequence[0] == 0
+
+
+def test_child_bounds_in_one_pass_equal_each_childs_bound():
+    """``_Bounds.child_lbs`` is the bound of every child set, to the bit, with p = 0 and
+    p = 1 viewpoints, equal give-up costs and sets of one and two viewpoints."""
+    rng = np.random.default_rng(11)
+    for n in (1, 2, 3, 7, 24):
+        p = rng.uniform(0.0, 1.0, n)
+        p[rng.uniform(size=n) < 0.15] = 0.0
+        p[rng.uniform(size=n) < 0.1] = 1.0
+        c = rng.uniform(1.0, 20.0, (n, n))
+        give_up = rng.choice([3.0, 7.5, rng.uniform(0, 9)], n)
+        bounds = _Bounds(p, c, rng.uniform(0, 9, n), give_up, 8.0)
+        for rem in {(1 << n) - 1, *(int(rng.integers(1, 1 << n)) for _ in range(40))}:
+            got = bounds.child_lbs(rem)
+            want = {1 << x: bounds.lb(rem & ~(1 << x)) for x in range(n) if rem >> x & 1}
+            assert got == want
+
+
+def test_solution_time_is_policy_cost_of_its_sequence():
+    """The solver prices its policy on Python floats: the same number as ``policy_cost``."""
+    rng = np.random.default_rng(5)
+    for _ in range(30):
+        prob = random_chain(int(rng.integers(1, 12)), rng)
+        sol = solve_bnb(prob)
+        assert sol.expected_time_s == policy_cost(prob, sol.sequence)

@@ -219,6 +219,36 @@ class _Bounds:
         self._items = [(1 << x, self.a[x], 1.0 - self.p[x], self.give_up[x])
                        for x in self.order]
 
+    def child_lbs(self, rem: int) -> dict[int, float]:
+        """``{bit: lb(rem - bit)}`` for every viewpoint bit in ``rem``, in one pass.
+
+        The same floating-point operations as calling :meth:`lb` on each child: a child's
+        sum shares the parent's prefix up to the removed viewpoint, so the running state
+        there is taken once and only the suffix is summed again (half the steps of m calls).
+        """
+        items = [it for it in self._items if rem & it[0]]
+        out: dict[int, float] = {}
+        total, q, gmin = 0.0, 1.0, INF
+        last = len(items) - 1
+        for k, (bit, a, fail, give_up) in enumerate(items):
+            if last == 0:
+                out[bit] = 0.0
+                break
+            t2, q2, g2 = total, q, gmin
+            for _b, a2, f2, gu2 in items[k + 1:]:
+                t2 += q2 * a2
+                q2 *= f2
+                if gu2 < g2:
+                    g2 = gu2
+            if q2 > 0.0:
+                t2 += q2 * g2
+            out[bit] = t2
+            total += q * a
+            q *= fail
+            if give_up < gmin:
+                gmin = give_up
+        return out
+
     def lb(self, rem: int) -> float:
         """Lower bound on t*(y, rem) for any viewpoint y."""
         if rem == 0:
@@ -269,11 +299,13 @@ class ChainSolver:
         self.imm = [self.t_verify_s + self.bounds.p[x] * float(self.exit_arr[x])
                     for x in range(self.n)]
         self.c_rows = self.c_vv.tolist()  # Python floats: the search reads them one by one
+        self.exit_list = self.exit_arr.tolist()
         # memo[(y, rem)] = (value, first, tol, static): value within tol of t*(y, rem); static:
         # the value is that of trying rem in the bound's static order.
         self.memo: dict[tuple[int, int], tuple[float, int, float, bool]] = {}
         self.lb_memo: dict[tuple[int, int], float] = {}
         self.lb_cache: dict[int, float] = {}
+        self.child_lbs_cache: dict[int, dict[int, float]] = {}
         self.nodes = 0
         self.truncated = False
 
@@ -334,13 +366,20 @@ class ChainSolver:
     def _expand(self, row, rem: int, ub: float, tol: float, _unused: float):
         """Children of a node, best first; returns (best, best_x, lower bound if none < ub)."""
         fail, imm = self.fail, self.imm
+        lbs = self.child_lbs_cache.get(rem)
+        if lbs is None:
+            lbs = self.bounds.child_lbs(rem)
+            self.child_lbs_cache[rem] = lbs
+            cache = self.lb_cache
+            for bit, v in lbs.items():
+                cache.setdefault(rem & ~bit, v)
         children = []
         for x in range(self.n):
             if rem >> x & 1:
-                r2 = rem & ~(1 << x)
+                bit = 1 << x
                 base = row[x] + imm[x]
-                lbc = base + (fail[x] * self._lb(r2) if fail[x] > 0.0 else 0.0)
-                children.append((lbc, x, base, r2))
+                lbc = base + (fail[x] * lbs[bit] if fail[x] > 0.0 else 0.0)
+                children.append((lbc, x, base, rem & ~bit))
         children.sort()
         half = 0.5 * tol
         best, best_x, lower = INF, -1, INF
@@ -359,6 +398,21 @@ class ChainSolver:
             elif not ok:
                 lower = min(lower, val)
         return best, best_x, min(best, lower)
+
+    def _policy_cost(self, row: list[float], sequence: list[int], give_up_start_s: float
+                     ) -> float:
+        """:func:`policy_cost` on the solver's Python floats (the same operations, so the
+        same number, without a numpy scalar per step)."""
+        if not sequence:
+            return give_up_start_s
+        p, exit_s, t_v = self.bounds.p, self.exit_list, self.t_verify_s
+        total, reach, prev = 0.0, 1.0, -1
+        for x in sequence:
+            move = row[x] if prev < 0 else self.c_rows[prev][x]
+            total += reach * (move + t_v + p[x] * exit_s[x])
+            reach *= 1.0 - p[x]
+            prev = x
+        return total + reach * self.bounds.give_up[prev]
 
     def solve(self, c_start, give_up_start_s: float) -> ChainSolution:
         """t* from a start with travel times c_start (n,) to the viewpoints."""
@@ -386,10 +440,8 @@ class ChainSolver:
                     break
                 rem &= ~(1 << x)
                 y = x
-        prob = ChainProblem(self.p_arr, self.c_vv, np.asarray(row), self.exit_arr,
-                            self.give_up_arr, float(give_up_start_s), self.t_verify_s)
         seq = _trim(seq, self.fail)
-        cost = policy_cost(prob, seq)
+        cost = self._policy_cost(row, seq, give_up_start_s)
         truncated = self.truncated
         self.truncated = truncated0 or truncated
         if truncated:
