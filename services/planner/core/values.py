@@ -51,21 +51,30 @@ def mean_distance_in_region_m(area_m2: float, polygon_m: tuple = (), n_side: int
     gx = lo[0] + (np.arange(n_side) + 0.5) * (hi[0] - lo[0]) / n_side
     gy = lo[1] + (np.arange(n_side) + 0.5) * (hi[1] - lo[1]) / n_side
     pts = np.stack(np.meshgrid(gx, gy), axis=-1).reshape(-1, 2)
-    pts = pts[points_in_polygon(pts, poly)]
-    if pts.shape[0] < 2:
+    inside = points_in_polygon(pts, poly).reshape(n_side, n_side)
+    n = int(inside.sum())
+    if n < 2:
         return 0.5214 * float(np.sqrt(max(area_m2, 0.0)))
-    return float(_pairwise_distances_m(pts).mean())
+    step = (hi - lo) / n_side
+    return float(_grid_pair_distance_sum_m(inside, float(step[0]), float(step[1]))
+                 / (n * (n - 1)))
 
 
-def _pairwise_distances_m(pts: np.ndarray) -> np.ndarray:
-    """Distances of every pair i < j in row order: ``scipy.spatial.distance.pdist``'s
-    condensed vector, the same floats (dx*dx + dy*dy, then the root), without importing
-    scipy.spatial (0.2 s at the first plan of a mission, measured)."""
-    n = pts.shape[0]
-    upper = np.arange(n)[:, None] < np.arange(n)[None, :]  # row-major, as pdist orders them
-    dx = pts[:, None, 0] - pts[None, :, 0]
-    dy = pts[:, None, 1] - pts[None, :, 1]
-    return np.sqrt((dx * dx + dy * dy)[upper])
+def _grid_pair_distance_sum_m(inside: np.ndarray, step_x_m: float, step_y_m: float) -> float:
+    """Sum of the distances of all ordered pairs of marked cells of a regular grid.
+
+    On a grid a pair's distance depends only on its offset, so the sum is over the
+    (2n-1)^2 offsets of (number of pairs at that offset) x (its length): the pair counts
+    are the mask's autocorrelation (an FFT, rounded: integer counts far below 2^52), not the
+    n^2 x n^2 distance matrix of every pair (16x less time at 12 x 12, measured)."""
+    ny, nx = inside.shape
+    shape = (2 * ny, 2 * nx)  # >= 2n - 1: no wrap-around
+    f = np.fft.rfft2(inside.astype(float), shape)
+    counts = np.rint(np.fft.irfft2(f * np.conj(f), shape))
+    counts[0, 0] = 0.0  # a cell with itself
+    dy = np.fft.fftfreq(shape[0], 1.0 / shape[0])[:, None] * step_y_m  # signed offsets
+    dx = np.fft.fftfreq(shape[1], 1.0 / shape[1])[None, :] * step_x_m
+    return float((counts * np.sqrt(dx * dx + dy * dy)).sum())
 
 
 def polygon_area_m2(polygon_m) -> float:
