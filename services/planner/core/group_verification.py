@@ -45,6 +45,10 @@ class CandidateView:
     usable: np.ndarray
     outer_idx: np.ndarray  # global indices of the usable outer-ring viewpoints (entries)
     value_factor: float = 1.0  # Candidate.value_factor: share of V it is still worth
+    # the robot / the goal is within the candidate's outer ring (already in its verification
+    # area: the paper's t_mov = 0, Sec. IV-C-2); set once per state by the planner
+    robot_in_range: bool = False
+    goal_in_range: bool = False
 
 
 @dataclass
@@ -66,6 +70,15 @@ class VerifyContext:
     # (candidate, subgoal point, usable mask) -> its eq. (1) table's key and solver: a candidate is
     # solved from many starts towards one subgoal (sequential, parallel, next action)
     solvers: dict = field(default_factory=dict)
+    _tt_clean: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def tt_clean(self) -> np.ndarray:
+        """``tt`` with unreachable (inf) as BIG_S, made once: the solvers' inputs are rows and
+        blocks of it, each cleaned anew before (three numpy calls per look-up)."""
+        if self._tt_clean is None:
+            self._tt_clean = _clean(self.tt)
+        return self._tt_clean
 
 
 @dataclass
@@ -102,15 +115,15 @@ def eq1_from(ctx: VerifyContext, cv: CandidateView, start: int, goal: int) -> Gr
     if u.size == 0:
         return GroupVerification(float("inf"), "single", None, [cv.id], True, 0.0)
     vp = cv.vp_idx[u]
-    tt = ctx.tt
+    tt = ctx.tt_clean
     tkey = (cv.index, cv.id, goal, u.tobytes())
     table = ctx.solvers.get(tkey)
     if table is None:
-        to_goal = _clean(tt[vp, goal])
-        table = ctx.tables.solver(cv.p[u], _clean(tt[np.ix_(vp, vp)]), to_goal, to_goal,
+        to_goal = tt[vp, goal]
+        table = ctx.tables.solver(cv.p[u], tt[np.ix_(vp, vp)], to_goal, to_goal,
                                   ctx.params.t_verify_s)
         ctx.solvers[tkey] = table
-    sol = ctx.tables.solution(*table, _clean(tt[start, vp]), _clean_s(tt[start, goal]))
+    sol = ctx.tables.solution(*table, tt[start, vp], float(tt[start, goal]))
     t = _finite(sol.expected_time_s)
     first = int(vp[sol.first]) if sol.first is not None and np.isfinite(t) else None
     return GroupVerification(t, "single", first, [cv.id], sol.exact, sol.gap_s)
@@ -193,10 +206,10 @@ def parallel(ctx: VerifyContext, members: list[CandidateView], pv: ParallelView 
                 exact, gap = exact and r.exact, gap + prob * r.gap_s
             acc += prob * cont
         exit_s[k] = acc / p_any[k]
-    tt = ctx.tt
-    give_up = _clean(tt[vp, goal])
-    sol = ctx.tables.t_star(p_any, _clean(tt[np.ix_(vp, vp)]), _clean(tt[start, vp]),
-                            exit_s, give_up, _clean_s(tt[start, goal]),
+    tt = ctx.tt_clean
+    give_up = tt[vp, goal]
+    sol = ctx.tables.t_star(p_any, tt[np.ix_(vp, vp)], tt[start, vp],
+                            exit_s, give_up, float(tt[start, goal]),
                             ctx.params.t_verify_s)
     t = _finite(sol.expected_time_s)
     first = int(vp[sol.first]) if sol.first is not None and np.isfinite(t) else None

@@ -28,10 +28,20 @@ def _key(*arrays, scale: tuple[float, ...]) -> bytes:
     """The arrays rounded to their scales (non-finite: +-1e300), with their sizes, as bytes:
     one vectorised rounding over all of them (this runs for every eq. (1) look-up)."""
     flat = [np.asarray(a, dtype=float).ravel() for a in arrays]
-    sizes = np.array([f.size for f in flat], dtype=np.int64)
-    arr = np.concatenate(flat) / np.repeat(np.asarray(scale, dtype=float), sizes)
-    q = np.where(np.isfinite(arr), np.round(arr), np.sign(arr) * 1e300)
-    return sizes.tobytes() + q.tobytes()
+    sizes = tuple(f.size for f in flat)
+    div = _DIVISORS.get((scale, sizes))
+    if div is None:
+        div = np.repeat(np.asarray(scale, dtype=float), sizes)
+        if len(_DIVISORS) < 256:  # a handful of (call site, pattern size) pairs in practice
+            _DIVISORS[(scale, sizes)] = div
+    arr = np.concatenate(flat) / div
+    q = np.round(arr)
+    if not np.isfinite(q).all():  # rare: only then the where and its temporaries
+        q = np.where(np.isfinite(arr), q, np.sign(arr) * 1e300)
+    return np.array(sizes, dtype=np.int64).tobytes() + q.tobytes()
+
+
+_DIVISORS: dict[tuple, np.ndarray] = {}  # _key's per-element scales by (scales, sizes)
 
 
 class VerificationTables:

@@ -184,10 +184,13 @@ def eq3_t_star_by_class(state: PlannerState, params: PlannerParams, p_recog_by_b
                         tables: VerificationTables, errors: list[str]) -> dict[str, float]:
     """t* of eq. (3) per class: uniform belief, free-space pattern, entry point to itself."""
     out = {}
+    patterns: dict[float, tuple[np.ndarray, np.ndarray]] = {}  # classes of one range share it
     for name, prior in state.classes.items():
-        off, c_vv = free_space_pattern(prior.max_range_m, params.v_robot_m_s,
-                                       params.ring_fractions)
-        c_vv = c_vv + params.leg_turn_s * (c_vv > 0)
+        if prior.max_range_m not in patterns:
+            off, c_vv = free_space_pattern(prior.max_range_m, params.v_robot_m_s,
+                                           params.ring_fractions)
+            patterns[prior.max_range_m] = off, c_vv + params.leg_turn_s * (c_vv > 0)
+        off, c_vv = patterns[prior.max_range_m]
         p = _safe_p(p_recog_by_bin, off, np.zeros(2), name, uniform_belief(), errors)
         e = (len(params.ring_fractions) - 1) * N_PER_RING
         sol = tables.eq1(p, c_vv, c_vv[e], c_vv[:, e], 0.0, params.t_verify_s)
@@ -414,6 +417,9 @@ def _prepare_base(state: PlannerState, params: PlannerParams, loss: Loss,
     for cv in base.views:  # usable also needs the full matrix (e.g. asymmetric planners)
         cv.usable &= reachable[cv.vp_idx]
         cv.outer_idx = cv.outer_idx[reachable[cv.outer_idx]]
+        reach_m = _range_of(cv, points)
+        cv.robot_in_range = bool(np.linalg.norm(robot - cv.xy) <= reach_m)
+        cv.goal_in_range = bool(np.linalg.norm(goal - cv.xy) <= reach_m)
     base.regions = _Groups()
     if regions:
         before = len(b.dropped)
@@ -753,11 +759,10 @@ def _order_problem(out: _Groups, ctx: VerifyContext, params: PlannerParams, elap
         np.fill_diagonal(between, 0.0)
     else:  # the paper's Sec. IV-C-2: minimum over entry-point pairs
         t_start, t_goal, between = _entry_minima(tt, out.entries)
-        robot, goal = ctx.points[ROBOT], ctx.points[GOAL]
         for g, mem in enumerate(out.members_of):  # already inside the verification area
-            if any(np.linalg.norm(robot - cv.xy) <= _range_of(cv, ctx) for cv in mem):
+            if any(cv.robot_in_range for cv in mem):
                 t_start[g] = 0.0
-            if any(np.linalg.norm(goal - cv.xy) <= _range_of(cv, ctx) for cv in mem):
+            if any(cv.goal_in_range for cv in mem):
                 t_goal[g] = 0.0
     return OrderProblem(np.array([g.value for g in out.groups], dtype=float),
                         np.array([g.t_obs_s for g in out.groups], dtype=float)
@@ -783,9 +788,9 @@ def _entry_minima(tt: np.ndarray, entries: list[np.ndarray]
     return t_start, t_goal, between
 
 
-def _range_of(cv: CandidateView, ctx: VerifyContext) -> float:
+def _range_of(cv: CandidateView, points: np.ndarray) -> float:
     """A candidate's maximum recognisable range: its outer ring's radius."""
-    vps = ctx.points[cv.vp_idx]
+    vps = points[cv.vp_idx]
     return float(np.max(np.linalg.norm(vps - cv.xy, axis=1)))
 
 

@@ -22,6 +22,7 @@ PRecogByBin = Callable[[np.ndarray, np.ndarray, str], np.ndarray]
 
 _ANGLE_DEG = np.array([0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 90.0])
 _ANGLE_GAIN = np.array([1.0, 0.95, 0.88, 0.71, 0.46, 0.16, 0.05, 0.0, 0.0])
+_BIN_YAW_RAD = np.arange(N_BINS) * (2.0 * np.pi / N_BINS)  # orientation bin o: yaw o * 45 deg
 
 
 SAME_VIEW_ANGLE_DEG = 10.0
@@ -102,17 +103,16 @@ class AnalyticRecognitionModel:
         """(K, 8) probability of recognition from each viewpoint for each orientation bin."""
         vp = np.asarray(viewpoints_xy, dtype=float).reshape(-1, 2)
         rel = vp - np.asarray(object_xy, dtype=float).reshape(1, 2)
-        d = np.hypot(rel[:, 0], rel[:, 1])
+        d = np.hypot(rel[:, 0], rel[:, 1])[:, None]
         bearing = np.arctan2(rel[:, 1], rel[:, 0])
-        yaw = np.arange(N_BINS) * (2.0 * np.pi / N_BINS)
         period = 2.0 * np.pi / self.n_faces
-        diff = (bearing[:, None] - yaw[None, :]) % period
+        diff = (bearing[:, None] - _BIN_YAW_RAD[None, :]) % period
         alpha = np.degrees(np.minimum(diff, period - diff))
         gain = np.interp(alpha, _ANGLE_DEG, _ANGLE_GAIN)
-        with np.errstate(divide="ignore"):
-            d_eff = np.where(gain > 0, d[:, None] / np.maximum(gain, 1e-12) ** (1 / 1.8), np.inf)
-        p = 1.0 / (1.0 + np.exp(np.clip((d_eff - self.d50_m) / self.width_m, -50, 50)))
-        p = np.where(d[:, None] <= self.max_range_m + 1e-9, p, 0.0)
-        return np.where(np.isfinite(p), p, 0.0)
+        # the divisor is >= 1e-12: no division by zero; gain 0 means never recognised
+        d_eff = np.where(gain > 0, d / np.maximum(gain, 1e-12) ** (1 / 1.8), np.inf)
+        z = np.minimum(np.maximum((d_eff - self.d50_m) / self.width_m, -50.0), 50.0)
+        p = 1.0 / (1.0 + np.exp(z))
+        return np.where((d <= self.max_range_m + 1e-9) & np.isfinite(p), p, 0.0)
 
     __call__ = p_by_bin

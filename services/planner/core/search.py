@@ -114,18 +114,16 @@ def exact_dp(problem: OrderProblem) -> SearchResult:
     bits = 1 << np.arange(n)
     best[bits, np.arange(n)] = problem.t_from_start_s + problem.t_obs_s
     masks = np.arange(size)
-    pop = np.zeros(size, dtype=np.int16)
-    for b in range(n):
-        pop += ((masks >> b) & 1).astype(np.int16)
+    holds = (masks[:, None] >> np.arange(n)[None, :]) & 1 == 1  # holds[m, h]: h in m
+    pop = holds.sum(axis=1, dtype=np.int16)
     between = np.where(np.isfinite(problem.t_between_s), problem.t_between_s, np.inf)
     into = np.ascontiguousarray(between.T)[None]  # into[0, h, j]: from group j to group h
     for k in range(2, n + 1):
         layer = masks[pop == k]
         if layer.size * n * n <= DP_SMALL_LAYER_CELLS:  # every last group h in one step
-            has = (layer[:, None] >> np.arange(n)[None, :]) & 1 == 1
             prev = layer[:, None] ^ bits[None, :]  # the subset before h (when it holds h)
             reach = np.min(best[prev] + into, axis=2) + problem.t_obs_s[None, :]
-            best[layer] = np.where(has, reach, np.inf)
+            best[layer] = np.where(holds[layer], reach, np.inf)
             continue
         for h in range(n):  # large layers: only the subsets that hold h (the same sums)
             sel = layer[(layer >> h) & 1 == 1]
@@ -136,9 +134,9 @@ def exact_dp(problem: OrderProblem) -> SearchResult:
     last = np.argmin(total, axis=1)
     t_set = total[masks, last]
     t_set[0] = problem.t_start_goal_s
-    v_set = np.zeros(size)
-    for b in range(n):
-        v_set += np.where((masks >> b) & 1, problem.values[b], 0.0)
+    # the values of each subset added in group order, as one running sum (the same floats
+    # as adding them group by group)
+    v_set = np.cumsum(np.where(holds, problem.values[None, :], 0.0), axis=1)[:, -1]
     loss = problem.loss.vec(problem.elapsed_s + t_set)
     u_set = np.where(np.isfinite(loss), v_set - np.where(np.isfinite(loss), loss, 0.0), -np.inf)
     finite = np.isfinite(t_set)

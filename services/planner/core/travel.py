@@ -29,7 +29,20 @@ def room_travel_time_fn(outline_m, v_robot_m_s: float, margin_m: float = 0.0,
     base = euclidean_travel_time_fn(v_robot_m_s)
     boxes = np.asarray(boxes_m, dtype=float).reshape(-1, 4)
 
+    seen: dict[bytes, np.ndarray] = {}  # the last few point sets (a planning cycle asks the
+    # same viewpoints from the robot, to the goal and among all points: three tests of each)
+
     def inside(p: np.ndarray) -> np.ndarray:
+        key = p.tobytes()
+        hit = seen.get(key)
+        if hit is None:
+            hit = _inside(p)
+            if len(seen) >= 8:
+                seen.clear()
+            seen[key] = hit
+        return hit
+
+    def _inside(p: np.ndarray) -> np.ndarray:
         ok = np.all(np.isfinite(p), axis=1)
         safe = np.where(ok[:, None], p, 0.0)
         # radius < 0 shrinks for CCW outlines in matplotlib; test both signs robustly
