@@ -61,7 +61,9 @@ def cluster_candidates(positions: np.ndarray, radii: np.ndarray) -> list[list[in
     clusters = [[i] for i in range(pos.shape[0])]
     if len(clusters) <= 1:
         return clusters
-    dist = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
+    # Python floats for the pair loop below (the same numbers; no numpy call per pair)
+    dist = np.linalg.norm(pos[:, None] - pos[None], axis=-1).tolist()
+    rad_l = rad.tolist()
     feasible_cache: dict[tuple[int, ...], bool] = {}
 
     def feasible(members: list[int]) -> bool:
@@ -74,8 +76,9 @@ def cluster_candidates(positions: np.ndarray, radii: np.ndarray) -> list[list[in
         best = None
         for a in range(len(clusters)):
             for b in range(a + 1, len(clusters)):
-                link = float(dist[np.ix_(clusters[a], clusters[b])].max())
-                if link > float(rad[clusters[a]].max() + rad[clusters[b]].max()) + _TOL:
+                link = max(dist[i][j] for i in clusters[a] for j in clusters[b])
+                if link > (max(rad_l[i] for i in clusters[a])
+                           + max(rad_l[j] for j in clusters[b])) + _TOL:
                     continue
                 merged = clusters[a] + clusters[b]
                 if not feasible(merged):
