@@ -3,10 +3,10 @@
 Reproduce:  python benchmarks/planner.py            (about a minute on 2 cores)
             python benchmarks/planner.py --quick    (fewer repetitions)
 Prints: paper_fig7b planning time (cold = empty look-up tables, warm = tables kept across
-replans as the planner node does; the paper reports ~900 ms), brute force vs exact DP at 6, 8
-and 10 groups (same instances, ratio), exact DP at 16 groups, and eq. (1) solve times for 24
-viewpoints. The anytime search at 60 groups (budget, gap to CP-SAT, bound) is benchmarked in
-benchmarks/anytime.py.
+replans as the planner node does; median and minimum of 21 plans; the paper reports ~900
+ms), brute force vs exact DP at 6, 8 and 10 groups (same instances, ratio), exact DP at 16
+groups, and eq. (1) solve times for 24 viewpoints. The anytime search at 60 groups (budget,
+gap to CP-SAT, bound) is benchmarked in benchmarks/anytime.py.
 """
 
 from __future__ import annotations
@@ -41,12 +41,18 @@ from services.planner.offline import setup_from_scenario  # noqa: E402
 
 
 def _timed(fn, reps: int) -> tuple[float, object]:
+    median, _, out = _timed_spread(fn, reps)
+    return median, out
+
+
+def _timed_spread(fn, reps: int) -> tuple[float, float, object]:
+    """(median, minimum, last result) of ``reps`` timed calls."""
     out, times = None, []
     for _ in range(reps):
         t0 = time.perf_counter()
         out = fn()
         times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
+    return statistics.median(times), min(times), out
 
 
 def random_problem(n: int, seed: int, t_limit_s: float) -> OrderProblem:
@@ -63,21 +69,26 @@ def random_problem(n: int, seed: int, t_limit_s: float) -> OrderProblem:
                         loss_l2(t_limit_s, 0.01))
 
 
+FIG7B_REPS = 21  # plans a figure is the median of (about 10 ms each: a VM's steal shows)
+
+
 def bench_fig7b(reps: int) -> None:
+    """Cold (fresh tables) and warm plans, median and minimum of ``reps`` each."""
     setup = setup_from_scenario("paper_fig7b")
     for name, loss in (("L2", loss_l2(setup.t_limit_s, setup.k_limit)),
                        ("L3", loss_l3(setup.t_limit_s))):
-        cold, plan = _timed(lambda loss=loss: plan_observations(
+        cold, cold_min, plan = _timed_spread(lambda loss=loss: plan_observations(
             setup.state, setup.params, loss, setup.travel_time_fn, setup.p_recog_by_bin,
             VerificationTables()), reps)
         tables = VerificationTables()
         plan_observations(setup.state, setup.params, loss, setup.travel_time_fn,
                           setup.p_recog_by_bin, tables)
-        warm, _ = _timed(lambda loss=loss, tables=tables: plan_observations(
+        warm, warm_min, _ = _timed_spread(lambda loss=loss, tables=tables: plan_observations(
             setup.state, setup.params, loss, setup.travel_time_fn, setup.p_recog_by_bin,
             tables), reps)
-        print(f"paper_fig7b {name}: cold {cold * 1e3:7.1f} ms, warm {warm * 1e3:6.1f} ms "
-              f"(paper ~900 ms; floor 50 ms, goal 5 ms); plan {plan.group_ids}")
+        print(f"paper_fig7b {name}: cold {cold * 1e3:5.1f} ms (min {cold_min * 1e3:4.1f}), "
+              f"warm {warm * 1e3:4.1f} ms (min {warm_min * 1e3:4.1f}) (paper ~900 ms; floor "
+              f"50 ms, goal 5 ms; median of {reps}); plan {plan.group_ids}")
 
 
 def bench_search(reps: int) -> None:
@@ -125,7 +136,7 @@ def main() -> int:
           + (" --glibc-defaults" if args.glibc_defaults else ""))
     print("heap: " + ("tuned as in the planner node (services.memory)" if tuned
                       else "glibc's default thresholds"))
-    bench_fig7b(reps)
+    bench_fig7b(FIG7B_REPS)
     bench_eq1(reps)
     bench_search(reps)
     print("anytime at 60 groups: python benchmarks/anytime.py")
