@@ -186,22 +186,24 @@ def parallel(ctx: VerifyContext, members: list[CandidateView], pv: ParallelView 
         return none  # the cheap way of giving up at once, not a way of verifying the group
     exit_s = np.zeros(vp.size)
     exact, gap = True, 0.0
-    for k, x in enumerate(vp):
+    pc_cols = pc.T.tolist()  # Python floats per viewpoint: the product below is sequential,
+    outcomes = [o for o in itertools.product((0, 1), repeat=m) if any(o)]  # as np.prod's
+    for k, x in enumerate(vp.tolist()):
         if p_any[k] <= 0.0:
             continue
         acc = 0.0
-        for outcome in itertools.product((0, 1), repeat=m):
-            if not any(outcome):
-                continue
-            prob = float(np.prod([pc[i, k] if o else 1.0 - pc[i, k]
-                                  for i, o in enumerate(outcome)]))
+        col = pc_cols[k]
+        for outcome in outcomes:
+            prob = 1.0
+            for p_i, o in zip(col, outcome, strict=True):
+                prob *= p_i if o else 1.0 - p_i
             if prob <= 0.0:
                 continue
             left = [members[i] for i, o in enumerate(outcome) if not o]
             if not left:
                 cont = _clean_s(ctx.tt[x, goal])
             else:
-                r = sequential(ctx, left, int(x), goal)
+                r = sequential(ctx, left, x, goal)
                 cont = r.expected_time_s if np.isfinite(r.expected_time_s) else BIG_S
                 exact, gap = exact and r.exact, gap + prob * r.gap_s
             acc += prob * cont

@@ -17,6 +17,8 @@ every entry point to every entry point (8 x 8).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .recognition import N_BINS, PRecogByBin, combine_belief, uniform_belief
@@ -35,9 +37,9 @@ def _key(*arrays, scale: tuple[float, ...]) -> bytes:
         if len(_DIVISORS) < 256:  # a handful of (call site, pattern size) pairs in practice
             _DIVISORS[(scale, sizes)] = div
     arr = np.concatenate(flat) / div
-    q = np.round(arr)
-    if not np.isfinite(q).all():  # rare: only then the where and its temporaries
-        q = np.where(np.isfinite(arr), q, np.sign(arr) * 1e300)
+    q = np.rint(arr)  # np.round's own kernel at 0 decimals (half to even), without its wrapper
+    if not math.isfinite(q.sum()):  # rare (a sum of finite values this size is finite):
+        q = np.where(np.isfinite(arr), q, np.sign(arr) * 1e300)  # only then the where
     return np.array(sizes, dtype=np.int64).tobytes() + q.tobytes()
 
 

@@ -296,10 +296,10 @@ class ChainSolver:
         self.bounds = _Bounds(self.p_arr, self.c_vv, self.exit_arr, self.give_up_arr,
                               self.t_verify_s)
         self.fail = [1.0 - v for v in self.bounds.p]
-        self.imm = [self.t_verify_s + self.bounds.p[x] * float(self.exit_arr[x])
-                    for x in range(self.n)]
-        self.c_rows = self.c_vv.tolist()  # Python floats: the search reads them one by one
         self.exit_list = self.exit_arr.tolist()
+        self.imm = [self.t_verify_s + p_x * e_x
+                    for p_x, e_x in zip(self.bounds.p, self.exit_list, strict=True)]
+        self.c_rows = self.c_vv.tolist()  # Python floats: the search reads them one by one
         # memo[(y, rem)] = (value, first, tol, static): value within tol of t*(y, rem); static:
         # the value is that of trying rem in the bound's static order.
         self.memo: dict[tuple[int, int], tuple[float, int, float, bool]] = {}
@@ -457,13 +457,16 @@ class ChainSolver:
 
 
 def _finite_costs(a: np.ndarray) -> np.ndarray:
-    """Unreachable (non-finite or negative) travel becomes BIG_S: the search stays finite."""
-    return np.where(np.isfinite(a) & (a >= 0), a, BIG_S)
+    """Unreachable (non-finite or negative) travel becomes BIG_S: the search stays finite.
+
+    NaN and negatives fail ``a >= 0``; +inf, and any time beyond BIG_S (as unreachable as
+    it), is capped at BIG_S: two numpy calls, for a solver's every matrix and row."""
+    return np.minimum(np.where(a >= 0, a, BIG_S), BIG_S)
 
 
 def _finite_cost(t: float) -> float:
     """:func:`_finite_costs` of one number, without an array."""
-    return t if math.isfinite(t) and t >= 0 else BIG_S
+    return min(t, BIG_S) if t >= 0 else BIG_S
 
 
 def solve_bnb(prob: ChainProblem, eps_s: float = 1e-6, max_nodes: int = 20_000
