@@ -15,7 +15,7 @@ from services.planner.core import (
     solve_dp,
     uniform_belief,
 )
-from services.planner.core.lookup import entry_to_entry_table, free_space_pattern
+from services.planner.core.lookup import _key, entry_to_entry_table, free_space_pattern
 from services.planner.core.verification import solve_recursive
 
 MODEL = AnalyticRecognitionModel()
@@ -76,3 +76,26 @@ def test_entry_table_shape_and_symmetry():
     assert t.shape == (8, 8) and np.all(np.isfinite(t))
     # Going to a farther goal never takes less expected time than returning to the start.
     assert np.all(t >= np.diag(t)[:, None] - 1e-6)
+
+
+def _reference_key(*arrays, scale) -> bytes:
+    """The key's definition: sizes, then every value / its scale rounded half to even, with
+    non-finite values as +-1e300 (NaN stays NaN)."""
+    flat = [np.asarray(a, dtype=float).ravel() for a in arrays]
+    sizes = np.array([f.size for f in flat], dtype=np.int64)
+    arr = np.concatenate(flat) / np.repeat(np.asarray(scale, dtype=float), sizes)
+    q = np.where(np.isfinite(arr), np.round(arr), np.sign(arr) * 1e300)
+    return sizes.tobytes() + q.tobytes()
+
+
+def test_key_bytes_match_their_definition():
+    """Keys equal the reference bytes, with halves, infinities, NaN and empty arrays."""
+    rng = np.random.default_rng(9)
+    for _ in range(300):
+        a = rng.uniform(-50.0, 50.0, int(rng.integers(0, 30)))
+        if a.size and rng.uniform() < 0.4:
+            a[int(rng.integers(0, a.size))] = rng.choice([np.inf, -np.inf, np.nan])
+        b = np.round(rng.uniform(0.0, 1.0, (3, 3)) * 8) / 8 * 1e-12  # exact halves of a scale
+        args = (a, b, [3.0])
+        assert _key(*args, scale=(1e-9, 1e-12, 1e-9)) == _reference_key(
+            *args, scale=(1e-9, 1e-12, 1e-9))
