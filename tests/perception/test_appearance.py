@@ -110,3 +110,27 @@ def test_fit_recovers_a_known_model():
     errs = np.array(errs)
     assert errs.mean() < 0.03 and errs.max() < 0.15, (errs.mean(), errs.max())
     assert abs(cm.zero_logit[0] / cm.zero_logit[1] - 8.0 / 4.5) < 0.3  # pi = 1/2 at same mu
+
+
+def test_cdf_evaluates_the_beta_function_only_where_it_is_used():
+    """The cdf equals its formula with betainc over every entry: faces out of view (mu = 0),
+    k < 0, NaN and broadcast k arrays included."""
+    from scipy import special
+
+    m = toy_model()
+    cm = m.classes["A"]
+    rng = np.random.default_rng(21)
+    d = rng.uniform(0.3, 8.0, (7, 6))
+    a = rng.uniform(0.0, np.radians(120.0), (7, 6))
+    a[0, 0] = np.nan
+    vis = rng.choice([0.0, 0.3, 1.0], (7, 6))
+    for k in (-1, 0, 11, np.arange(-2, 30)[:, None, None]):
+        mu = m.mean("A", d, a, vis)
+        r = cm.nb_shape(mu, d)
+        k_arr = np.asarray(k, dtype=float)
+        pz = cm.p_zero(mu)
+        f_nb = np.where(k_arr >= 0, special.betainc(r, np.maximum(k_arr, 0.0) + 1.0,
+                                                    r / (r + np.maximum(mu, 1e-12))), 0.0)
+        want = np.where(mu > 1e-12, pz * (k_arr >= 0) + (1.0 - pz) * f_nb,
+                        np.where(k_arr >= 0, 1.0, 0.0)) * m._noise_cdf(k_arr)
+        np.testing.assert_array_equal(m.cdf(k, "A", d, a, vis), want)

@@ -213,9 +213,14 @@ class AppearanceModel:
         r = cm.nb_shape(mu, dist_m)
         k_arr = np.asarray(k, dtype=float)
         pz = cm.p_zero(mu)
-        # NB CDF: P(X <= k) = I_p(r, k + 1) (regularised incomplete beta), 0 for k < 0
+        # NB CDF: P(X <= k) = I_p(r, k + 1) (regularised incomplete beta), 0 for k < 0; only
+        # where it is used (a visible face, k >= 0): faces turned away or out of view are
+        # half or more of a viewpoint's, and betainc is most of this function's time
         p_nb = r / (r + np.maximum(mu, 1e-12))
-        f_nb = np.where(k_arr >= 0, special.betainc(r, np.maximum(k_arr, 0.0) + 1.0, p_nb), 0.0)
+        r_b, k_b, p_b, mu_b = np.broadcast_arrays(r, k_arr, p_nb, mu)
+        live = (k_b >= 0) & (mu_b > 1e-12)
+        f_nb = np.zeros(live.shape)
+        f_nb[live] = special.betainc(r_b[live], k_b[live] + 1.0, p_b[live])
         f_s = np.where(mu > 1e-12, pz * (k_arr >= 0) + (1.0 - pz) * f_nb,
                        np.where(k_arr >= 0, 1.0, 0.0))
         return f_s * self._noise_cdf(k_arr)

@@ -151,9 +151,11 @@ def _sampled_fraction(eye: np.ndarray, planes_map: np.ndarray, centre_m: np.ndar
     y_nd = yaw.ndim
     eye_b = eye.reshape((k,) + (1,) * (y_nd + 2) + (3,))
     rel = pts[None] - eye_b  # (K, *Y, 6, S, 3)
-    side = np.matmul(rel.reshape(k, -1, 3), planes_map)  # (K, N, 5)
-    inside = np.all(side >= 0.0, axis=-1).reshape(rel.shape[:-1])
-    return inside.mean(axis=-1)
+    side = np.matmul(rel.reshape(k, -1, 3), planes_map) >= 0.0  # (K, N, 5)
+    # in all five half-spaces: four element-wise ands of the plane columns (np.all over a last
+    # axis of 5 walks it element by element: 4x the time, measured at 24 x 3840 samples)
+    inside = side[..., 0] & side[..., 1] & side[..., 2] & side[..., 3] & side[..., 4]
+    return inside.reshape(rel.shape[:-1]).mean(axis=-1)
 
 
 #: Map azimuth of each side face's outward normal relative to the object's yaw.
