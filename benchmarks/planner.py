@@ -21,6 +21,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from startup import machine_loop_s  # noqa: E402  (benchmarks/ is sys.path[0] here)
+
 from services import memory  # noqa: E402
 from services.planner.core import (  # noqa: E402
     AnalyticRecognitionModel,
@@ -136,6 +138,8 @@ def main() -> int:
           + (" --glibc-defaults" if args.glibc_defaults else ""))
     print("heap: " + ("tuned as in the planner node (services.memory)" if tuned
                       else "glibc's default thresholds"))
+    print(f"machine: a fixed Python loop takes {machine_loop_s():.3f} s (startup.py's; lower "
+          "is faster: compare figures taken at similar loop times)")
     bench_fig7b(FIG7B_REPS)
     bench_eq1(reps)
     bench_search(reps)
