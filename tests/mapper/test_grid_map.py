@@ -82,3 +82,17 @@ def test_mapper_core_end_to_end(world):
     counters = core.counters()
     assert counters["scans_integrated"] == len(OUTSIDE_POSES) + len(INSIDE_POSES)
     assert counters["scans_rejected_empty"] == 1
+
+
+def test_finite_rows_equals_all_finite_per_row():
+    """``finite_rows`` is ``np.all(np.isfinite(pts), axis=1)``, NaN and +-inf in either
+    column, and empty arrays."""
+    from services.mapper.core.grid_map import finite_rows
+
+    rng = np.random.default_rng(2)
+    for n in (0, 1, 7, 1000):
+        pts = rng.uniform(-5.0, 5.0, (n, 2))
+        if n:
+            bad = rng.uniform(size=(n, 2)) < 0.2
+            pts[bad] = rng.choice([np.nan, np.inf, -np.inf], int(bad.sum()))
+        np.testing.assert_array_equal(finite_rows(pts), np.all(np.isfinite(pts), axis=1))

@@ -6,7 +6,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .grid_map import GridGeometry, MapFormatError
+from .grid_map import GridGeometry, MapFormatError, finite_rows
 
 
 def as_polygon(polygon_m: Sequence[Sequence[float]] | np.ndarray) -> np.ndarray:
@@ -31,7 +31,7 @@ def points_in_polygon(points_m: np.ndarray,
                       polygon_m: Sequence[Sequence[float]] | np.ndarray) -> np.ndarray:
     """Bool ``(N,)``: which points lie inside the polygon (non-finite points: False)."""
     pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
-    finite = np.all(np.isfinite(pts), axis=1)
+    finite = finite_rows(pts)
     out = np.zeros(pts.shape[0], dtype=bool)
     if finite.any():
         out[finite] = _crossings_inside(as_polygon(polygon_m), pts[finite, 0], pts[finite, 1])

@@ -31,7 +31,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 
 from .diagnostics import WarnOnce
-from .grid_map import OCCUPIED_MIN, OccupancyMap
+from .grid_map import OCCUPIED_MIN, OccupancyMap, finite_rows
 
 logger = logging.getLogger(__name__)
 
@@ -184,7 +184,7 @@ class TravelTimeField:
         """Graph node of each ``(N, 2)`` point (-1 if NaN, off the map, or not snappable)."""
         pts = _as_points(points_m)
         ix, iy, inside = self.geometry.world_to_cell(pts)
-        finite = np.all(np.isfinite(pts), axis=1)
+        finite = finite_rows(pts)
         flat = iy * self.geometry.width + ix
         cell = np.where(inside, flat, 0)
         direct = inside & (self._node_of_cell[cell] >= 0)

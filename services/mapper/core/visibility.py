@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from .grid_map import OCCUPIED_MIN, OccupancyMap
+from .grid_map import OCCUPIED_MIN, OccupancyMap, finite_rows
 
 #: Unknown runs shorter than this along a ray do not block it (leg shadows: 2-4 cells).
 MAX_UNKNOWN_RUN_M = 0.15
@@ -54,7 +54,7 @@ def line_of_sight(occ_map: OccupancyMap, blocking: np.ndarray, viewpoints_xy_m: 
     vps = np.asarray(viewpoints_xy_m, dtype=float).reshape(-1, 2)
     obj = np.asarray(object_xy_m, dtype=float).reshape(2)
     out = np.zeros(vps.shape[0], dtype=bool)
-    finite = np.all(np.isfinite(vps), axis=1)
+    finite = finite_rows(vps)
     if not np.all(np.isfinite(obj)) or not finite.any():
         return out
     geo = occ_map.geometry

@@ -158,7 +158,7 @@ def _region_entries(region: Region) -> tuple[np.ndarray, np.ndarray]:
     view = np.asarray(region.entry_in_view, dtype=bool).reshape(-1)
     if view.shape[0] != pts.shape[0]:
         view = np.ones(pts.shape[0], dtype=bool)
-    keep = np.all(np.isfinite(pts), axis=1)
+    keep = np.isfinite(pts[:, 0]) & np.isfinite(pts[:, 1])
     return pts[keep], view[keep]
 
 

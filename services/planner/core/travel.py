@@ -43,7 +43,7 @@ def room_travel_time_fn(outline_m, v_robot_m_s: float, margin_m: float = 0.0,
         return hit
 
     def _inside(p: np.ndarray) -> np.ndarray:
-        ok = np.all(np.isfinite(p), axis=1)
+        ok = np.isfinite(p[:, 0]) & np.isfinite(p[:, 1])
         safe = np.where(ok[:, None], p, 0.0)
         # radius < 0 shrinks for CCW outlines in matplotlib; test both signs robustly
         a = poly.contains_points(safe, radius=-margin_m)
@@ -93,7 +93,7 @@ def grid_travel_time_fn(occupied: np.ndarray, resolution_m: float, origin_m, v_r
     origin = np.asarray(origin_m, dtype=float)
 
     def cell(p: np.ndarray) -> np.ndarray:
-        ok = np.all(np.isfinite(p), axis=1)
+        ok = np.isfinite(p[:, 0]) & np.isfinite(p[:, 1])
         ij = np.floor((np.where(ok[:, None], p, 0.0) - origin) / resolution_m).astype(int)
         ok &= (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
         idx = np.where(ok, np.clip(ij[:, 1], 0, h - 1) * w + np.clip(ij[:, 0], 0, w - 1), -1)
