@@ -109,3 +109,23 @@ def test_visible_fraction_shortcut_matches_sampling():
     slow = _sampled_fraction(eyes, np.matmul(rot, planes), centre, yaw, size, 4)
     np.testing.assert_allclose(fast, slow)
     assert np.any(fast < 1) and np.any(fast == 1)
+
+
+def test_face_geometry_and_face_products_are_numpys_reductions_to_the_bit():
+    """The written-out sums and products equal np.linalg.norm / np.sum / np.prod over the
+    short axes they replace (left to right, as numpy reduces an axis of fewer than 8)."""
+    from services.perception.core.boxgeom import face_normals_and_centres
+    from services.perception.core.recognition import _product_last_axis
+
+    rng = np.random.default_rng(12)
+    cam = rng.uniform(-4.0, 4.0, (30, 3))
+    centre, size, yaw = np.array([0.5, -0.2, 0.9]), np.array([0.3, 0.5, 0.4]), bin_yaws_rad(5)
+    dist, ang = face_view_geometry(cam, centre, yaw, size)
+    normals, centres = face_normals_and_centres(centre, yaw, size)
+    v = cam.reshape(30, 1, 1, 1, 3) - centres[None]
+    want_d = np.linalg.norm(v, axis=-1)
+    want_cos = np.sum(v * normals[None], axis=-1) / np.maximum(want_d, 1e-9)
+    np.testing.assert_array_equal(dist, want_d)
+    np.testing.assert_array_equal(ang, np.arccos(np.clip(want_cos, -1.0, 1.0)))
+    p = rng.uniform(size=(30, 8, 5, 6))
+    np.testing.assert_array_equal(_product_last_axis(p), np.prod(p, axis=-1))

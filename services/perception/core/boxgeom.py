@@ -61,8 +61,12 @@ def face_view_geometry(
     normals, centres = face_normals_and_centres(centre_m, yaw_rad, size_m)
     extra = (1,) * normals.ndim
     v = cam.reshape((cam.shape[0],) + extra[:-2] + (1, 3)) - centres[None]
-    dist = np.linalg.norm(v, axis=-1)
-    cosang = np.sum(v * normals[None], axis=-1) / np.maximum(dist, 1e-9)
+    # the sums over x, y, z written out, left to right as numpy's reductions over an axis of
+    # 3 add them (the same floats, tested), without a reduction's per-element walk
+    vx, vy, vz = v[..., 0], v[..., 1], v[..., 2]
+    dist = np.sqrt((vx * vx + vy * vy) + vz * vz)
+    nx, ny, nz = normals[None, ..., 0], normals[None, ..., 1], normals[None, ..., 2]
+    cosang = ((vx * nx + vy * ny) + vz * nz) / np.maximum(dist, 1e-9)
     angle = np.arccos(np.clip(cosang, -1.0, 1.0))
     return dist, angle
 

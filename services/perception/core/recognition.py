@@ -80,12 +80,22 @@ def p_recog_at_yaw(
         vis = face_visible_fraction(eyes, rot, cam.fx_px, cam.fx_px, cam.cx_px, cam.cy_px,
                                     cam.width_px, cam.height_px, centre, yaw, size)
     p_fail = model.cdf(t - 1, object_class, dist, ang, vis)
-    p = 1.0 - np.prod(p_fail, axis=-1)
+    p = 1.0 - _product_last_axis(p_fail)
     bad = _inside_mask(viewpoints_xy, object_xy, size)
     if np.any(bad):
         log.warning("P_recog: %d viewpoint(s) inside object or non-finite -> 0", int(bad.sum()))
         p[bad] = 0.0
     return p
+
+
+def _product_last_axis(a: np.ndarray) -> np.ndarray:
+    """``np.prod(a, axis=-1)`` for a short last axis (the 6 faces), its factors multiplied
+    left to right as numpy's reduction does (the same floats, tested), as element-wise
+    products: a reduction walks a short last axis element by element."""
+    out = a[..., 0].copy()
+    for j in range(1, a.shape[-1]):
+        out *= a[..., j]
+    return out
 
 
 def p_recog_by_bin(
