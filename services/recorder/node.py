@@ -25,11 +25,12 @@ last samples (``mission_log.recovery_depth``): a sample it finds already stored 
 segment is skipped (:class:`Continuation`), one published before it subscribed (and at most
 :data:`RECOVERED_MAX_AGE_S` before), or arriving behind a later sample of its publisher
 (published while the subscription was on its way), is stored at its publish time, where the
-lost life would have put it, and a gap in a publisher's sequence numbers (what no cache still
-held) is counted and logged as lost. The node declares its liveliness token (``recorder``) once
-every subscriber is declared, so a launcher that waits for it loses no message. SIGINT/SIGTERM
-stop it: the queue is drained (for at most :data:`DRAIN_S`), the file finalised with its
-summary, and a one-line summary logged.
+lost life would have put it (or just after its publisher's earlier samples, if a lagging life
+stored one of them later than that: :class:`PublisherOrder`), and a gap in a publisher's
+sequence numbers (what no cache still held) is counted and logged as lost. The node declares
+its liveliness token (``recorder``) once every subscriber is declared, so a launcher that waits
+for it loses no message. SIGINT/SIGTERM stop it: the queue is drained (for at most
+:data:`DRAIN_S`), the file finalised with its summary, and a one-line summary logged.
 """
 
 from __future__ import annotations
@@ -91,6 +92,36 @@ class Sample:
     publisher: str = ""  # hex GID from the attachment ("" without one)
 
 
+class PublisherOrder:
+    """Where each publisher's samples were stored (log times by sequence number), so a sample
+    stored late is put after every earlier sample of its publisher (pure).
+
+    A recovered sample goes at its publish time, where a recorder that had not missed it would
+    have put it; but an earlier sample of the same publisher may have been received (and
+    stored at its receive time) after that instant, when the recorder was lagging before it
+    was killed: then the recovered one goes just after it instead, so each topic still reads
+    in its publisher's order.
+    """
+
+    def __init__(self) -> None:
+        self._stored: dict[tuple[str, str], list[tuple[int, int]]] = {}
+
+    def add(self, key: tuple[str, str], seq: int | None, log_ns: int) -> None:
+        """Sample ``seq`` of publisher ``key`` (topic name, publisher GID hex) is stored at
+        ``log_ns``."""
+        if seq:
+            self._stored.setdefault(key, []).append((seq % _SEQ_MOD, log_ns))
+
+    def earliest_ns(self, key: tuple[str, str], seq: int | None) -> int:
+        """The first log time after every stored sample of ``key`` sent before ``seq`` (0 if
+        none or no sequence number)."""
+        if not seq:
+            return 0
+        seq %= _SEQ_MOD
+        before = [log_ns for s, log_ns in self._stored.get(key, ()) if s < seq]
+        return max(before) + 1 if before else 0
+
+
 class Continuation:
     """What a restarted recorder knows of the recording's earlier segments (pure).
 
@@ -105,11 +136,13 @@ class Continuation:
         self.last_seq: dict[tuple[str, bytes], int] = {}
         self.duplicates = 0
         self.lost: Counter[str] = Counter()
+        self.order = PublisherOrder()  # where the earlier segments put each publisher's samples
         for entry in stored:
             self.seen.add(entry.key())
             if entry.gid and entry.seq:
                 pub = (entry.topic, entry.gid)
                 self.last_seq[pub] = max(self.last_seq.get(pub, 0), entry.seq)
+                self.order.add((entry.topic, entry.gid.hex()), entry.seq, entry.log_time_ns)
 
     def is_new(self, entry: LogEntry) -> bool:
         """Whether ``entry`` is not stored yet (a duplicate is counted); the first new sample
@@ -153,6 +186,7 @@ class Recorder:
         # each publisher's newest sequence number stored in this life: a sample behind it
         # came late from the publisher's cache (see _write)
         self._newest_seq: dict[tuple[str, str], int] = {}
+        self._order = PublisherOrder()  # this life's stored samples (earlier lives: continuation)
 
     def settled(self) -> bool:
         """Nothing received is waiting to be stored."""
@@ -271,8 +305,11 @@ class Recorder:
             newest = self._newest_seq.get(key, 0)
             recovered = recovered or (sample.seq < newest and publish_ns <= log_ns)
             self._newest_seq[key] = max(newest, sample.seq)
-        if recovered:
-            log_ns = publish_ns  # where the recorder that missed it would have stored it
+        if recovered:  # where the recorder that missed it would have stored it, and never
+            # before an earlier sample of its publisher (PublisherOrder)
+            log_ns = max(publish_ns, self._order.earliest_ns(key, sample.seq),
+                         self.continuation.order.earliest_ns(key, sample.seq)
+                         if self.continuation is not None else 0)
         entry = LogEntry(sample.topic.name, sample.payload, sample.seq, sample.source_ts_ns,
                          bytes.fromhex(sample.publisher) if sample.publisher else None, log_ns)
         if self.continuation is not None and not self.continuation.is_new(entry):
@@ -287,6 +324,7 @@ class Recorder:
             return
         if recovered:
             self.recovered[sample.topic.name] += 1
+        self._order.add(key, sample.seq, log_ns)
         if self.log is not None:
             self.log.append(entry)
 

@@ -223,3 +223,41 @@ def test_the_log_of_a_restarted_recorder_serves_every_segment(split: Path,
     assert got is not None
     assert [_index(e.payload) for e in got] == [*range(23), 25, 40]
     assert got[-1] == late and got[0].gid == GID_A and got[0].seq == 1
+
+
+def test_a_recovered_sample_is_stored_after_its_publishers_earlier_ones(tmp_path: Path) -> None:
+    """The killed recorder was lagging: A's scan 9 (sent at T0 + 90 ms) reached it only at
+    T0 + 140 ms, after scan 10 was sent (T0 + 100 ms), which it never got. The restarted
+    recorder gets scan 10 from the cache; stored at its publish time it would read before
+    scan 9, so it goes just after scan 9 instead, and the topic reads in order."""
+    base = tmp_path / "recording.mcap"
+    writer = McapRecordingWriter(base)
+    for i in range(10):
+        t = T0_NS + 10 * MS * i
+        writer.write(schema.SCAN, _scan(i), t + (50 * MS if i == 9 else MS), t, i + 1,
+                     GID_A.hex())
+    writer.close()
+    recorder = node.Recorder(McapRecordingWriter(next_segment_path(base)))
+    recorder.continuation = node.Continuation(entries_from_recording(base))
+    recorder.subscribed_at_ns = T0_NS + 200 * MS
+    for i in (10, 11):
+        recorder.on_message(_sample(i, GID_A, T0_NS + 900 * MS))
+    recorder.start()
+    recorder.stop()
+    assert recorder.recovered == {"/scan": 2}
+    stored = [(_index(s.message.payload), s.message.log_time_ns) for s in read_stored(base)]
+    assert [i for i, _ in stored] == list(range(12))
+    assert stored[-2:] == [(10, T0_NS + 140 * MS + 1), (11, T0_NS + 140 * MS + 2)]
+
+
+def test_a_late_sample_within_one_life_also_follows_its_publishers_earlier_ones() -> None:
+    order = node.PublisherOrder()
+    key = (schema.SCAN.name, GID_A.hex())
+    assert order.earliest_ns(key, 5) == 0 and order.earliest_ns(key, None) == 0
+    for seq, log_ns in ((1, 100), (2, 250), (4, 300)):
+        order.add(key, seq, log_ns)
+    assert order.earliest_ns(key, 3) == 251  # after 1 and 2, whatever 4's log time
+    assert order.earliest_ns(key, 1) == 0
+    assert order.earliest_ns((schema.SCAN.name, GID_B.hex()), 3) == 0
+    order.add(key, 2**32 + 6, 400)  # sequence numbers as MCAP keeps them (32 bits)
+    assert order.earliest_ns(key, 7) == 401
