@@ -234,15 +234,7 @@ class _Bounds:
             if last == 0:
                 out[bit] = 0.0
                 break
-            t2, q2, g2 = total, q, gmin
-            for _b, a2, f2, gu2 in items[k + 1:]:
-                t2 += q2 * a2
-                q2 *= f2
-                if gu2 < g2:
-                    g2 = gu2
-            if q2 > 0.0:
-                t2 += q2 * g2
-            out[bit] = t2
+            out[bit] = _bound_sum(items[k + 1:], total, q, gmin)
             total += q * a
             q *= fail
             if give_up < gmin:
@@ -253,17 +245,21 @@ class _Bounds:
         """Lower bound on t*(y, rem) for any viewpoint y."""
         if rem == 0:
             return 0.0
-        total, q = 0.0, 1.0
-        gmin = INF
-        for bit, a, fail, give_up in self._items:
-            if rem & bit:
-                total += q * a
-                q *= fail
-                if give_up < gmin:
-                    gmin = give_up
-        if q > 0.0:
-            total += q * gmin
-        return total
+        return _bound_sum([it for it in self._items if rem & it[0]], 0.0, 1.0, INF)
+
+
+def _bound_sum(items: list[tuple[int, float, float, float]], total: float, q: float,
+               gmin: float) -> float:
+    """The bound's sum over ``items`` (static order) continued from the running state: the
+    sum so far, the probability all before failed, the smallest give-up cost so far."""
+    for _bit, a, fail, give_up in items:
+        total += q * a
+        q *= fail
+        if give_up < gmin:
+            gmin = give_up
+    if q > 0.0:
+        total += q * gmin
+    return total
 
 
 class ChainSolver:
