@@ -186,7 +186,12 @@ class Recorder:
         # each publisher's newest sequence number stored in this life: a sample behind it
         # came late from the publisher's cache (see _write)
         self._newest_seq: dict[tuple[str, str], int] = {}
-        self._order = PublisherOrder()  # this life's stored samples (earlier lives: continuation)
+        self._order = PublisherOrder()  # what is stored, unless a continuation holds it
+
+    def _publisher_order(self) -> PublisherOrder:
+        """Where every segment so far stored each publisher's samples: a restarted
+        recorder's continuation, which holds the earlier segments', grows with this life's."""
+        return self.continuation.order if self.continuation is not None else self._order
 
     def settled(self) -> bool:
         """Nothing received is waiting to be stored."""
@@ -307,9 +312,7 @@ class Recorder:
             self._newest_seq[key] = max(newest, sample.seq)
         if recovered:  # where the recorder that missed it would have stored it, and never
             # before an earlier sample of its publisher (PublisherOrder)
-            log_ns = max(publish_ns, self._order.earliest_ns(key, sample.seq),
-                         self.continuation.order.earliest_ns(key, sample.seq)
-                         if self.continuation is not None else 0)
+            log_ns = max(publish_ns, self._publisher_order().earliest_ns(key, sample.seq))
         entry = LogEntry(sample.topic.name, sample.payload, sample.seq, sample.source_ts_ns,
                          bytes.fromhex(sample.publisher) if sample.publisher else None, log_ns)
         if self.continuation is not None and not self.continuation.is_new(entry):
@@ -324,7 +327,7 @@ class Recorder:
             return
         if recovered:
             self.recovered[sample.topic.name] += 1
-        self._order.add(key, sample.seq, log_ns)
+        self._publisher_order().add(key, sample.seq, log_ns)
         if self.log is not None:
             self.log.append(entry)
 
