@@ -26,7 +26,7 @@ import heapq
 import itertools
 import logging
 import math
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -42,6 +42,12 @@ log = logging.getLogger("robot_io.ros2")
 
 NS = 1_000_000_000
 POSE_TOLERANCE_NS = NS // 2  # a scan's pose may be held this far past the newest odometry
+DEPTH_PAIR_NS = NS // 5
+"""A depth image stamped this close to a colour frame is that frame's (the nearest one). A
+robot's camera publishes the two as separate topics, so the depth image may arrive just after
+its frame: a frame waits for it up to this long in receive time, while no depth image stamped
+at or after the frame has come, then goes without depth (NaN)."""
+DEPTH_KEPT = 8  # the latest depth images kept for pairing (a few frame periods)
 ODOM, BASE = "odom", "base_link"  # edge names inside our pose history
 
 
@@ -71,6 +77,7 @@ class CameraFrame:
 
     stamp_ns: int
     msg: Any
+    recv_s: float = 0.0
 
 
 class Ros2Intake:
@@ -86,7 +93,7 @@ class Ros2Intake:
         self.poses = TfBuffer()
         self.camera: CameraModel | None = None
         self.frame: CameraFrame | None = None
-        self.depth: tuple[int, Any] | None = None
+        self.depths: deque[tuple[int, Any]] = deque(maxlen=DEPTH_KEPT)
         self.velocity: tuple[float, float] = (0.0, 0.0)
         self._map_to_odom = Pose2D(*config.map_to_odom)
         self._faults: list[str] = []
@@ -209,12 +216,12 @@ class Ros2Intake:
     def _on_image(self, msg: Any, raw: RawSample) -> None:
         stamp = conv.message_stamp(msg)
         if self._accept("image", stamp, raw.recv_s):
-            self.frame = CameraFrame(stamp, msg)
+            self.frame = CameraFrame(stamp, msg, raw.recv_s)
 
     def _on_depth(self, msg: Any, raw: RawSample) -> None:
         stamp = conv.message_stamp(msg)
         if self._accept("depth", stamp, raw.recv_s):
-            self.depth = (stamp, msg)
+            self.depths.append((stamp, msg))
 
     def _on_camera_info(self, msg: Any, raw: RawSample) -> None:
         c = self.config
@@ -228,17 +235,22 @@ class Ros2Intake:
     def grab_frame(self, min_stamp_ns: int, recv_s: float) -> int | None:
         """Queue the latest camera frame if it is stamped at or after ``min_stamp_ns``.
 
-        Returns its stamp (the frame is released, with its pose, in stamp order), or None if
-        there is no such frame yet or it cannot be decoded (counted).
+        Returns its stamp (the frame is released, with its pose and the nearest depth image,
+        in stamp order), or None if there is no such frame yet, its depth image may still
+        come (``DEPTH_PAIR_NS``), or it cannot be decoded (counted).
         """
         frame = self.frame
         if frame is None or frame.stamp_ns < min_stamp_ns:
             return None
+        if (self.depths and max(s for s, _ in self.depths) < frame.stamp_ns
+                and recv_s - frame.recv_s < DEPTH_PAIR_NS / NS):
+            return None  # its depth image may still be on its way (DEPTH_PAIR_NS)
         try:
             rgb = conv.image_rgb(frame.msg)
             depth = None
-            if self.depth is not None and abs(self.depth[0] - frame.stamp_ns) <= NS // 5:
-                depth = conv.depth_m(self.depth[1])
+            near = min(self.depths, key=lambda d: abs(d[0] - frame.stamp_ns), default=None)
+            if near is not None and abs(near[0] - frame.stamp_ns) <= DEPTH_PAIR_NS:
+                depth = conv.depth_m(near[1])
         except ValueError as exc:
             self._drop("image_invalid", str(exc))
             self.frame = None

@@ -491,8 +491,9 @@ def test_intake_grabs_compressed_frames_with_their_pose_and_depth() -> None:
     intake.push(raw(c, "depth", depth, 0.5))
     intake.push(raw(c, "image", img, 1.0))
     assert intake.grab_frame(3 * S, 1.0) is None  # older than asked for
-    assert intake.grab_frame(2 * S, 1.0) == 2 * S
-    events = intake.release(1.2)
+    assert intake.grab_frame(2 * S, 1.0) is None  # its depth image may still come
+    assert intake.grab_frame(2 * S, 1.25) == 2 * S  # it did not: the frame goes without
+    events = intake.release(1.45)
     cams = [i for i, e in enumerate(events) if type(e).__name__ == "CameraEvent"]
     assert len(cams) == 1
     cam, pose = events[cams[0]], events[cams[0] - 1]
@@ -501,4 +502,32 @@ def test_intake_grabs_compressed_frames_with_their_pose_and_depth() -> None:
     assert intake.take_faults() == []
     assert isinstance(pose, PoseEvent) and pose.stamp_ns == 2 * S
     assert pose.odom_pose.x_m == pytest.approx(1.0)
-    assert intake.grab_frame(2 * S, 1.2) is None  # one event per frame
+    assert intake.grab_frame(2 * S, 1.45) is None  # one event per frame
+
+
+def test_a_frame_waits_for_its_depth_image_and_takes_the_nearest() -> None:
+    """The robot publishes colour and depth as two topics: a depth image that arrives just
+    after its frame is still paired with it, not the previous frame's, which is one 5 Hz
+    period (0.2 s) older and would otherwise be taken or, a little older, none at all."""
+    c = config()
+    intake = Ros2Intake(c, set(), 0.0)
+    for i in range(60):
+        intake.push(raw(c, "odom", odom_msg(S + i * S // 50, i / 50, 0.0), i / 50))
+
+    def frame(stamp_ns: int, value: int, recv_s: float) -> None:
+        img = image_msg(np.full((3, 4, 3), value, np.uint8), "rgb8")
+        img.header.stamp = stamps.from_ns(stamp_ns)
+        intake.push(raw(c, "image", img, recv_s))
+
+    def depth(stamp_ns: int, mm: int, recv_s: float) -> None:
+        d = image_msg(np.full((3, 4), mm, np.uint16), "16UC1")
+        d.header.stamp = stamps.from_ns(stamp_ns)
+        intake.push(raw(c, "depth", d, recv_s))
+
+    depth(S + 4 * S // 5, 1000, 0.90)  # the previous frame's depth, 0.2 s before
+    frame(2 * S, 7, 1.00)
+    assert intake.grab_frame(2 * S, 1.00) is None  # waits: its depth is on its way
+    depth(2 * S, 2500, 1.01)
+    assert intake.grab_frame(2 * S, 1.01) == 2 * S
+    cams = [e for e in intake.release(1.3) if type(e).__name__ == "CameraEvent"]
+    assert len(cams) == 1 and np.all(cams[0].depth_m == np.float32(2.5))
